@@ -1,0 +1,395 @@
+"""The 7-DOF KUKA LWR-III of the paper's section IV-C.
+
+Kinematics in standard Denavit-Hartenberg form, joint ``i`` contributing
+``T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)`` with ``a_i = 0``,
+``d = (0.31, 0, 0.40, 0, 0.39, 0, 0.078)`` m and
+``alpha = (pi/2, -pi/2, -pi/2, pi/2, pi/2, -pi/2, 0)``; the end effector is
+the origin of frame 7 (the flange). Angles are in radians. At ``q = 0`` the
+arm points straight up with the flange at ``(0, 0, 1.178)`` and the base's
+orientation.
+
+Task coordinates ``r = (x, y, z, theta_x, theta_y, theta_z)``: the flange
+position and the rotation vector ``theta = log(R R_ref^T)`` (base frame) of
+the flange rotation ``R`` relative to its rotation ``R_ref`` at the reference
+posture. The constraint rows ``A`` are the geometric Jacobian: linear
+velocity, and angular velocity ``omega`` about the base axes. The rate of
+``theta`` equals ``omega`` to first order in ``|theta|``
+(``d theta / dt = omega + theta x omega / 2 + O(|theta|^2)``), exactly at the
+reference posture, so ``b = gain (theta* - theta)`` drives the orientation to
+its target.
+
+Task spaces are named by the controlled coordinates: the position letters,
+then ``_theta`` and the rotation axes, e.g. ``"xyz"``, ``"xy_thetax"``,
+``"xz_thetax"``, ``"yz_thetax"`` (the paper's four), ``"thetax"`` or
+``"xyz_thetaxyz"`` (the full pose).
+"""
+
+from itertools import combinations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from sklearn.utils import check_random_state
+
+from ._base import (
+    _add_noise,
+    _check_count,
+    _check_flags,
+    _check_interval,
+    _check_scalar,
+    _check_task_spaces,
+    _check_vector,
+    _fill_doc,
+    _finish,
+    _Plant,
+    _simulate_groups,
+)
+from ._policies import JointLimitAvoidancePolicy
+
+LWR_D = np.array([0.31, 0.0, 0.40, 0.0, 0.39, 0.0, 0.078])
+LWR_ALPHA = np.array(
+    [np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, 0.0]
+)
+
+#: Default posture of :func:`make_kuka_lwr` (radians): elbow bent, the
+#: flange in front of and to the right of the base, pointing down and
+#: forwards, with its position and x-rotation Jacobians well conditioned.
+LWR_DEFAULT_POSTURE = np.array([-0.5, -0.8, 0.3, 1.6, -0.3, -0.9, -0.5])
+
+
+def _lwr_task_rows():
+    rows = {}
+    axes = "xyz"
+    for n_pos in range(4):
+        for pos in combinations(range(3), n_pos):
+            for n_rot in range(4):
+                for rot in combinations(range(3), n_rot):
+                    if not pos and not rot:
+                        continue
+                    name = "".join(axes[i] for i in pos)
+                    if rot:
+                        name += (
+                            ("_" if pos else "")
+                            + "theta"
+                            + "".join(axes[i] for i in rot)
+                        )
+                    rows[name] = [*pos, *(3 + i for i in rot)]
+    return rows
+
+
+class KukaLWR(_Plant):
+    """Kinematics of the 7-DOF KUKA lightweight arm (LWR-III).
+
+    Parameters
+    ----------
+    reference_posture : array-like of shape (7,), default=None
+        Posture whose flange rotation is the zero of the orientation
+        coordinates ``theta``; None means :data:`LWR_DEFAULT_POSTURE`.
+
+    Attributes
+    ----------
+    n_joints : int
+        7.
+    dt : float
+        Default time step of :func:`~sklearn_nullspace.control.rollout`, 1.0
+        (the paper's unit time steps).
+    d, alpha : ndarray of shape (7,)
+        The DH offsets (m) and twists (rad).
+    reference_posture : ndarray of shape (7,)
+    coordinate_names : list of str
+        ``["x", "y", "z", "theta_x", "theta_y", "theta_z"]``.
+    task_spaces : tuple of str
+        The valid task-space names (every non-empty subset of the six
+        coordinates).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_nullspace.datasets import KukaLWR
+    >>> lwr = KukaLWR()
+    >>> lwr.end_effector_pose(np.zeros(7))[:3, 3]
+    array([0.   , 0.   , 1.178])
+    >>> lwr.task_jacobian(np.zeros((5, 7)), "xy_thetax").shape
+    (5, 3, 7)
+    """
+
+    n_joints = 7
+    dt = 1.0
+    coordinate_names = ["x", "y", "z", "theta_x", "theta_y", "theta_z"]
+    _task_rows = _lwr_task_rows()
+
+    def __init__(self, reference_posture=None):
+        self.d = LWR_D.copy()
+        self.alpha = LWR_ALPHA.copy()
+        if reference_posture is None:
+            reference_posture = LWR_DEFAULT_POSTURE
+        self.reference_posture = _check_vector(
+            reference_posture, "reference_posture", 7
+        )
+        self._R_ref = self.end_effector_pose(self.reference_posture)[:3, :3]
+
+    def link_frames(self, q):
+        """Homogeneous transforms of frames 0 (base) to 7 (flange).
+
+        Parameters
+        ----------
+        q : array-like of shape (..., 7)
+            Joint angles in radians.
+
+        Returns
+        -------
+        frames : ndarray of shape (..., 8, 4, 4)
+        """
+        q = self._check_q(q)
+        ct, st = np.cos(q), np.sin(q)
+        ca, sa = np.cos(self.alpha), np.sin(self.alpha)
+        zero, one = np.zeros_like(ct), np.ones_like(ct)
+        dh = np.stack(
+            [
+                np.stack([ct, -st * ca, st * sa, zero], axis=-1),
+                np.stack([st, ct * ca, -ct * sa, zero], axis=-1),
+                np.stack([zero, sa * one, ca * one, self.d * one], axis=-1),
+                np.stack([zero, zero, zero, one], axis=-1),
+            ],
+            axis=-2,
+        )  # (..., 7, 4, 4)
+        frames = np.empty(q.shape[:-1] + (8, 4, 4))
+        frames[..., 0, :, :] = np.eye(4)
+        for i in range(7):
+            frames[..., i + 1, :, :] = frames[..., i, :, :] @ dh[..., i, :, :]
+        return frames
+
+    def end_effector_pose(self, q):
+        """Flange pose in the base frame, of shape (..., 4, 4)."""
+        return self.link_frames(q)[..., -1, :, :]
+
+    def joint_positions(self, q):
+        """Origins of frames 0 to 7, of shape (..., 8, 3) (for drawing)."""
+        return self.link_frames(q)[..., :3, 3]
+
+    def orientation(self, R):
+        """Rotation vector ``log(R R_ref^T)`` of rotations ``R`` (..., 3, 3)."""
+        R = np.asarray(R, dtype=np.float64)
+        rel = R @ self._R_ref.T
+        flat = rel.reshape(-1, 3, 3)
+        return Rotation.from_matrix(flat).as_rotvec().reshape(R.shape[:-2] + (3,))
+
+    def forward_kinematics(self, q):
+        """Task coordinates ``(x, y, z, theta_x, theta_y, theta_z)``, (..., 6)."""
+        pose = self.end_effector_pose(q)
+        return np.concatenate(
+            [pose[..., :3, 3], self.orientation(pose[..., :3, :3])], axis=-1
+        )
+
+    def jacobian(self, q):
+        """Geometric Jacobian of the flange in the base frame, (..., 6, 7).
+
+        Column ``i`` is ``(z_i x (p - o_i), z_i)`` with ``z_i``, ``o_i`` the
+        axis and origin of frame ``i`` (joint ``i + 1`` turns about ``z_i``)
+        and ``p`` the flange position.
+        """
+        frames = self.link_frames(q)
+        z = frames[..., :7, :3, 2]
+        origins = frames[..., :7, :3, 3]
+        p = frames[..., 7:, :3, 3]
+        linear = np.cross(z, p - origins)
+        return np.concatenate([linear, z], axis=-1).swapaxes(-1, -2)
+
+    def __repr__(self):
+        return f"KukaLWR(reference_posture={self.reference_posture.tolist()!r})"
+
+
+@_fill_doc
+def make_kuka_lwr(
+    n_trajectories=250,
+    n_steps=40,
+    *,
+    p=2.0,
+    alpha=0.005,
+    task_spaces=("xyz", "xy_thetax", "xz_thetax", "yz_thetax"),
+    posture=None,
+    start_spread=0.4,
+    x_range=(0.25, 0.75),
+    y_range=(-0.5, 0.0),
+    z_range=(0.0, 0.5),
+    orientation_range=(0.0, np.pi / 3),
+    gain_range=(0.0, 0.04),
+    dt=1.0,
+    noise=0.0,
+    random_state=None,
+    return_X_y=False,
+    as_frame=False,
+):
+    """Generate the paper's KUKA LWR-III data (section IV-C).
+
+    In each task space ``n_trajectories`` trajectories of ``n_steps`` samples
+    are simulated. Each starts from ``q ~ posture + U[-start_spread,
+    start_spread]^7`` and tracks a target ``r*`` at its own speed
+    ``gain ~ U[gain_range]``::
+
+        b = gain (r* - r(q)),
+        u = J^+ b + (I - J^+ J) pi(q),   pi(q) = -alpha grad sum_i |q_i|^p,
+        q <- q + u dt.
+
+    Position targets are drawn from ``x_range``, ``y_range``, ``z_range`` (m,
+    base frame); orientation targets ``theta* = theta(posture) + U[orientation_range]``
+    with ``theta(posture) = 0`` (see :class:`KukaLWR` for the orientation
+    coordinates). Only the task space's own coordinates are used.
+
+    Parameters
+    ----------
+    n_trajectories : int, default=250
+        Trajectories per task space.
+    n_steps : int, default=40
+        Samples per trajectory.
+    p : float, default=2.0
+        Exponent of the potential ``Phi = sum |q_i|^p`` (paper: 2.0, 1.8, 1.5).
+    alpha : float, default=0.005
+        Gain of the policy ``pi = -alpha grad Phi``, per step.
+    task_spaces : str or sequence of str, \
+default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
+        The task spaces, one group each; see :class:`KukaLWR` for the names.
+    posture : array-like of shape (7,), default=None
+        Default posture ``q0`` (rad) around which starts are drawn, also the
+        zero of the orientation coordinates; None means
+        :data:`LWR_DEFAULT_POSTURE`.
+    start_spread : float, default=0.4
+        Half-width of the uniform start distribution, rad.
+    x_range, y_range, z_range : (float, float), default=(0.25, 0.75), \
+(-0.5, 0.0) and (0.0, 0.5)
+        Intervals of the position targets, m.
+    orientation_range : (float, float), default=(0.0, pi / 3)
+        Interval of the orientation targets relative to ``theta(posture)``, rad.
+    gain_range : (float, float), default=(0.0, 0.04)
+        Interval of the per-trajectory task gain ``beta_ts``, per step.
+    dt : float, default=1.0
+        Time step (the paper's unit steps: gains are per step).
+    %(noise)s
+    %(random_state)s
+    %(return_X_y)s
+    %(as_frame)s
+
+    Returns
+    -------
+    %(bunch)s
+
+        ``groups`` are the task-space names, ``feature_names`` ``q1 .. q7``
+        and ``target_names`` ``dq1 .. dq7``; the Bunch also has ``gain``, of
+        shape (n_samples,), each sample's task gain.
+
+    (X, U, groups) : tuple
+        With ``return_X_y=True``.
+
+    See Also
+    --------
+    KukaLWR : the plant.
+    sklearn_nullspace.control.rollout : new movements under any policy.
+
+    Notes
+    -----
+    Choices the paper leaves open: 250 trajectories *per task space* (10 000
+    samples per space); the default posture :data:`LWR_DEFAULT_POSTURE`,
+    chosen away from singularities of all four task spaces; ``alpha = 0.005``,
+    which makes the mean task and nullspace speeds of the default data of the
+    same size; the orientation coordinate (a rotation vector relative to the
+    default posture's flange rotation); unit time steps. The random draws
+    are, in order, per task space: start postures, then targets, then gains,
+    then the noise.
+
+    References
+    ----------
+    .. [1] C. Towell, M. Howard and S. Vijayakumar, "Learning nullspace
+       policies", IROS 2010, section IV-C.
+
+    Examples
+    --------
+    >>> from sklearn_nullspace.datasets import make_kuka_lwr
+    >>> data = make_kuka_lwr(n_trajectories=10, p=1.8, random_state=0)
+    >>> data.X.shape, data.A.shape, data.feature_names[:2]
+    ((1600, 7), (1600, 3, 7), ['q1', 'q2'])
+    """
+    rng = check_random_state(random_state)
+    n_trajectories = _check_count(n_trajectories, "n_trajectories")
+    n_steps = _check_count(n_steps, "n_steps")
+    if posture is None:
+        posture = LWR_DEFAULT_POSTURE
+    posture = _check_vector(posture, "posture", 7)
+    lwr = KukaLWR(reference_posture=posture)
+    task_spaces = _check_task_spaces(task_spaces, lwr)
+    policy = JointLimitAvoidancePolicy(p=p, alpha=alpha)
+    start_spread = _check_scalar(start_spread, "start_spread", low=0.0)
+    ranges = [
+        _check_interval(x_range, "x_range"),
+        _check_interval(y_range, "y_range"),
+        _check_interval(z_range, "z_range"),
+    ]
+    orientation_range = _check_interval(orientation_range, "orientation_range")
+    ranges += [orientation_range] * 3
+    gain_range = _check_interval(gain_range, "gain_range")
+    dt = _check_scalar(dt, "dt", low=0.0, strict=True)
+    noise = _check_scalar(noise, "noise", low=0.0)
+    _check_flags(return_X_y, as_frame)
+
+    starts, targets, gains = [], [], []
+    for space in task_spaces:
+        rows = lwr.task_rows(space)
+        starts.append(
+            posture + rng.uniform(-start_spread, start_spread, size=(n_trajectories, 7))
+        )
+        targets.append(
+            np.column_stack(
+                [rng.uniform(*ranges[i], size=n_trajectories) for i in rows]
+            )
+        )
+        gains.append(rng.uniform(*gain_range, size=n_trajectories))
+    data = _simulate_groups(
+        policy, lwr, task_spaces, starts, targets, gains, n_steps, dt
+    )
+    _add_noise(data, noise, rng)
+    gain = np.repeat(np.concatenate(gains), n_steps)
+
+    params = dict(
+        n_trajectories=n_trajectories,
+        n_steps=n_steps,
+        p=policy.p,
+        alpha=policy.alpha,
+        task_spaces=tuple(task_spaces),
+        posture=tuple(posture.tolist()),
+        start_spread=start_spread,
+        x_range=tuple(ranges[0].tolist()),
+        y_range=tuple(ranges[1].tolist()),
+        z_range=tuple(ranges[2].tolist()),
+        orientation_range=tuple(orientation_range.tolist()),
+        gain_range=tuple(gain_range.tolist()),
+        dt=dt,
+        noise=noise,
+        random_state=random_state,
+    )
+    n_samples = len(data["X"])
+    descr = (
+        "KUKA LWR-III nullspace data (Towell et al. 2010, section IV-C)\n"
+        "--------------------------------------------------------------\n"
+        f"{n_samples} samples = {len(task_spaces)} task spaces {task_spaces} x "
+        f"{n_trajectories} trajectories x {n_steps} steps, dt = {dt}.\n"
+        "States q (rad), actions dq (rad/step); standard DH kinematics.\n"
+        f"Nullspace policy pi = -{policy.alpha} grad sum |q_i|^{policy.p}.\n"
+        f"Task: b = beta_ts (r* - r), beta_ts ~ U{list(params['gain_range'])} per "
+        f"trajectory; x* ~ U{list(params['x_range'])}, "
+        f"y* ~ U{list(params['y_range'])}, "
+        f"z* ~ U{list(params['z_range'])} m, theta* ~ theta0 + "
+        f"U{[round(v, 4) for v in params['orientation_range']]} rad; "
+        f"start q ~ q0 + U[-{start_spread}, {start_spread}], "
+        f"q0 = {np.round(posture, 3).tolist()}; noise = {noise}.\n"
+    )
+    return _finish(
+        data,
+        feature_names=[f"q{i}" for i in range(1, 8)],
+        target_names=[f"dq{i}" for i in range(1, 8)],
+        task_spaces=task_spaces,
+        plant=lwr,
+        policy=policy,
+        descr=descr,
+        params=params,
+        return_X_y=return_X_y,
+        as_frame=as_frame,
+        gain=gain,
+    )
