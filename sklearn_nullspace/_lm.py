@@ -1,0 +1,292 @@
+"""Levenberg-Marquardt for the step-1 objective E1, vectorised with BLAS.
+
+Notation (DESIGN 2.1). A model ``v(x) = W f(x)`` with ``W`` of shape (d, m)
+and features ``f`` (m,). For one sample with observation ``u``::
+
+    a = u . v,   c = ||v||^2,   s = sqrt(c + eps^2)
+    r = (a - c) / s                  # = v_hat . u - ||v||  when eps = 0
+    g = dr/dv = (u - 2 v) / s - (a - c) v / s^3
+
+so ``E1 = sum_n w_n r_n^2`` has one scalar residual per sample, and the
+Jacobian row of sample n is ``kron(g_n, f_n)``. The Gauss-Newton matrix
+``J^T W J = sum_n w_n kron(g_n g_n^T, f_n f_n^T)`` is one symmetric rank-k
+update (BLAS ``syrk``) per chunk of samples: no Python loop over samples, and
+memory bounded by the chunk size.
+
+``eps`` keeps ``r`` smooth at ``v = 0`` (a degenerate stationary point of E1).
+It does not move the zero-residual solution: ``r = 0`` still means
+``a = c``, i.e. ``v`` is the projection of ``u`` onto its own direction.
+
+Conditioning. The features are orthonormalised before the optimisation
+(``F = Q S V^T``, optimise over ``Q``'s coefficients): a normalised RBF design
+matrix can have a condition number of 1e13, which makes the damped normal
+equations of LM useless, while in orthonormal coordinates the damping
+``lambda I`` is a trust region on ``sum_n ||delta v_n||^2`` -- the same for every
+basis. Directions with singular value below ``rcond * s_max`` carry no
+information on the training states and are dropped (the minimum-norm answer).
+"""
+
+import numpy as np
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
+from scipy.linalg.blas import dsyrk
+
+# Number of samples per block when accumulating J^T J: keeps the Jacobian
+# block at chunk * d * m doubles (8 MB for d * m = 300 and the default).
+CHUNK_SIZE = 4096
+
+
+def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE):
+    """Return ``sum_n w_n kron(g_n g_n^T, f_n f_n^T)`` without a loop over samples.
+
+    Parameters
+    ----------
+    G : ndarray of shape (n_samples, d)
+        Per-sample output-space vectors ``g_n``.
+    F : ndarray of shape (n_samples, m)
+        Per-sample features ``f_n``.
+    weights : ndarray of shape (n_samples,), default=None
+        Non-negative sample weights ``w_n``; ``None`` means all ones.
+    chunk_size : int, default=CHUNK_SIZE
+        Samples per block; bounds the memory to ``chunk_size * d * m`` doubles.
+
+    Returns
+    -------
+    gram : ndarray of shape (d * m, d * m)
+        The symmetric matrix ``J^T diag(w) J`` with rows ``J_n = kron(g_n, f_n)``.
+    """
+    n, d = G.shape
+    m = F.shape[1]
+    gram = np.zeros((d * m, d * m), order="F")
+    for start in range(0, n, chunk_size):
+        stop = min(start + chunk_size, n)
+        g = G[start:stop]
+        if weights is not None:
+            g = g * np.sqrt(weights[start:stop])[:, None]
+        rows = (g[:, :, None] * F[start:stop, None, :]).reshape(stop - start, d * m)
+        # rows.T is Fortran-ordered: syrk reads it without a copy and updates
+        # the upper triangle in place (half the flops of rows.T @ rows).
+        gram = dsyrk(1.0, rows.T, beta=1.0, c=gram, trans=0, lower=0, overwrite_c=1)
+    upper = np.triu(gram)
+    return upper + np.triu(gram, 1).T
+
+
+def khatri_rao_rhs(G, F, r, weights=None):
+    """Return ``J^T diag(w) r`` as a (d, m) array, ``J_n = kron(g_n, f_n)``."""
+    wr = r if weights is None else weights * r
+    return (G * wr[:, None]).T @ F
+
+
+def e1_residuals(V, U, eps2):
+    """Scalar E1 residuals ``r`` and their gradients ``g = dr/dv``.
+
+    Parameters
+    ----------
+    V : ndarray of shape (n_samples, d)
+        Model outputs ``v_n``.
+    U : ndarray of shape (n_samples, d)
+        Observed actions ``u_n``.
+    eps2 : float
+        Squared smoothing scale (see module docstring).
+
+    Returns
+    -------
+    r : ndarray of shape (n_samples,)
+        Residuals ``(a - c) / s``.
+    G : ndarray of shape (n_samples, d)
+        Gradients of ``r`` with respect to ``v``.
+    """
+    a = np.einsum("ij,ij->i", U, V)
+    c = np.einsum("ij,ij->i", V, V)
+    s = np.sqrt(c + eps2)
+    excess = (a - c) / s
+    G = (U - 2.0 * V) / s[:, None] - (excess / (s * s))[:, None] * V
+    return excess, G
+
+
+def e1_value(V, U, eps2, weights=None):
+    """Weighted sum of squared E1 residuals."""
+    a = np.einsum("ij,ij->i", U, V)
+    c = np.einsum("ij,ij->i", V, V)
+    r2 = (a - c) ** 2 / (c + eps2)
+    return float(r2.sum() if weights is None else weights @ r2)
+
+
+class Orthonormal:
+    """Orthonormalised features ``Q`` with ``F = Q S V^T`` (thin SVD).
+
+    Coefficients ``C`` on ``Q`` map back to weights on ``F`` by
+    ``W = C S^-1 V^T``; only singular values above ``rcond * s_max`` are kept.
+
+    Parameters
+    ----------
+    F : ndarray of shape (n_samples, m)
+        Features.
+    weights : ndarray of shape (n_samples,), default=None
+        Sample weights; orthonormality is then in the weighted inner product.
+    rcond : float, default=1e-10
+        Relative singular-value cut-off.
+    """
+
+    def __init__(self, F, weights=None, rcond=1e-10):
+        sw = None if weights is None else np.sqrt(weights)
+        Fw = F if sw is None else F * sw[:, None]
+        # Eigen-decomposition of the m x m Gram matrix instead of the SVD of F:
+        # O(n m^2) with one BLAS call, and it would be accumulated in chunks.
+        gram = Fw.T @ Fw
+        evals, evecs = np.linalg.eigh(gram)
+        evals = np.clip(evals, 0.0, None)
+        svals = np.sqrt(evals)
+        keep = svals > rcond * max(svals.max(), np.finfo(float).tiny)
+        self.svals = svals[keep]
+        self.V = evecs[:, keep]
+        self.Q = (F @ self.V) / self.svals  # orthonormal in the weighted product
+        self.rank = int(keep.sum())
+
+    def to_weights(self, C):
+        """Weights ``W`` (d, m) on the original features from coefficients ``C``."""
+        return (C / self.svals) @ self.V.T
+
+    def from_weights(self, W):
+        """Coefficients ``C`` (d, rank) of given weights ``W`` (d, m)."""
+        return (W @ self.V) * self.svals
+
+
+class LMResult:
+    """Outcome of one Levenberg-Marquardt run.
+
+    Attributes
+    ----------
+    coef : ndarray of shape (d, rank)
+        Coefficients on the orthonormal features.
+    e1 : float
+        Final weighted E1 (data term only).
+    objective : float
+        Final objective, E1 plus the ridge term.
+    n_iter : int
+        Number of Jacobian evaluations (outer iterations).
+    converged : bool
+        ``False`` when the iteration limit stopped the run.
+    message : str
+        Why it stopped.
+    lam : float or None
+        Final damping, to resume the run.
+    """
+
+    def __init__(self, coef, e1, objective, n_iter, converged, message, lam=None):
+        self.coef = coef
+        self.lam = lam
+        self.e1 = e1
+        self.objective = objective
+        self.n_iter = n_iter
+        self.converged = converged
+        self.message = message
+
+
+def levenberg_marquardt_e1(
+    Q,
+    U,
+    C0,
+    *,
+    weights=None,
+    penalty=None,
+    eps2=0.0,
+    max_iter=200,
+    tol=1e-10,
+    lam0=None,
+    chunk_size=CHUNK_SIZE,
+):
+    """Minimise ``sum_n w_n r_n^2 + sum_ij penalty_j C_ij^2`` over ``C``.
+
+    The model is ``v_n = C q_n`` with orthonormal features ``q_n`` (rows of
+    ``Q``). Damping is ``lambda I`` with Nielsen's update of ``lambda``.
+
+    Parameters
+    ----------
+    Q : ndarray of shape (n_samples, rank)
+        Orthonormal features.
+    U : ndarray of shape (n_samples, d)
+        Observed actions.
+    C0 : ndarray of shape (d, rank)
+        Initial coefficients.
+    weights : ndarray of shape (n_samples,), default=None
+        Sample weights.
+    penalty : ndarray of shape (rank,), default=None
+        Per-feature ridge penalty on the coefficients.
+    eps2 : float, default=0.0
+        Squared smoothing scale of the residual at ``v = 0``.
+    max_iter : int, default=200
+        Maximum number of Jacobian evaluations.
+    tol : float, default=1e-10
+        Stop when an accepted step lowers the objective by less than ``tol``
+        times its value, when the step is shorter than ``tol`` times the
+        coefficients, or when the gradient is orthogonal to the residuals
+        within ``tol`` (cosine), as in MINPACK.
+    lam0 : float, default=None
+        Initial damping (to resume a run); ``None`` scales it to ``J^T J``.
+    chunk_size : int, default=CHUNK_SIZE
+        Samples per block when accumulating ``J^T J``.
+
+    Returns
+    -------
+    result : LMResult
+    """
+    d, rank = C0.shape
+    n_params = d * rank
+    pen = np.zeros(rank) if penalty is None else np.asarray(penalty, dtype=float)
+    pen_flat = np.tile(pen, d)
+    scale = float(np.einsum("ij,ij->", U, U) if weights is None else weights @ (U * U).sum(1))
+    tiny = 1e-30 * max(scale, np.finfo(float).tiny)
+
+    C = np.array(C0, dtype=float)
+    V = Q @ C.T
+    e1 = e1_value(V, U, eps2, weights)
+    objective = e1 + float(pen_flat @ (C.ravel() ** 2))
+    lam = lam0
+    nu = 2.0
+    for n_iter in range(1, max_iter + 1):
+        r, G = e1_residuals(V, U, eps2)
+        H = khatri_rao_gram(G, Q, weights, chunk_size=chunk_size)
+        grad = khatri_rao_rhs(G, Q, r, weights).ravel() + pen_flat * C.ravel()
+        H[np.diag_indices(n_params)] += pen_flat
+        if objective <= tiny:
+            return LMResult(C, e1, objective, n_iter, True, "objective is zero", lam)
+        col_norms = np.sqrt(np.clip(np.diag(H), 0.0, None))
+        cosine = np.abs(grad) / (col_norms * np.sqrt(objective) + tiny)
+        if cosine.max() <= tol:
+            return LMResult(C, e1, objective, n_iter, True, "gradient is orthogonal", lam)
+        if lam is None:
+            lam = 1e-3 * max(np.diag(H).max(), tiny)
+        while True:
+            step = _damped_step(H, grad, lam)
+            C_new = C + step.reshape(d, rank)
+            V_new = Q @ C_new.T
+            e1_new = e1_value(V_new, U, eps2, weights)
+            objective_new = e1_new + float(pen_flat @ (C_new.ravel() ** 2))
+            # Reduction predicted by the quadratic model ||r + J step||^2 + pen.
+            predicted = -(2.0 * step @ grad + step @ (H @ step))
+            actual = objective - objective_new
+            if actual > 0 and predicted > 0:
+                rho = actual / predicted
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                break
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e16 * max(np.diag(H).max(), tiny) or not np.isfinite(lam):
+                return LMResult(C, e1, objective, n_iter, True, "no further decrease", lam)
+        small_step = np.linalg.norm(step) <= tol * (np.linalg.norm(C) + tol)
+        small_decrease = actual <= tol * objective
+        C, V, e1, objective = C_new, V_new, e1_new, objective_new
+        if small_step or small_decrease:
+            return LMResult(C, e1, objective, n_iter, True, "relative reduction below tol", lam)
+    return LMResult(C, e1, objective, max_iter, False, "iteration limit reached", lam)
+
+
+def _damped_step(H, grad, lam):
+    """Solve ``(H + lam I) step = -grad`` with a Cholesky factorisation."""
+    A = H.copy()
+    A[np.diag_indices_from(A)] += lam
+    try:
+        return -cho_solve(cho_factor(A, lower=False, check_finite=False), grad)
+    except LinAlgError:
+        return -np.linalg.lstsq(A, grad, rcond=None)[0]

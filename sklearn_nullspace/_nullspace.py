@@ -1,0 +1,531 @@
+"""Step 1: learn the nullspace component of motion, one model per task space.
+
+For the samples of one group (one task constraint ``A_k``) we learn ``v(x)``
+with ``v(x_n) ~ ns_n`` by minimising the paper's eq. (8),
+
+    E1 = sum_n || P~_n u_n - v(x_n) ||^2,   P~_n = v_n v_n^T / ||v_n||^2,
+
+with Levenberg-Marquardt (see ``_lm``). E1 is non-convex: its global minimum
+is zero at ``v = ns`` (noise-free, representable case), and it has local
+minima. How we find the global one (measured in
+``benchmarks/bench_step1_robustness.py``):
+
+- the features are orthonormalised, so LM works in a well-conditioned space;
+- several starts: the direct fit of ``u`` (what the authors' toolbox does),
+  the *local-differences* fits (below), and ``n_restarts`` random
+  perturbations of those; purely random weights almost never reach the
+  global minimum and are not used;
+- all starts run a short screening phase, the best continue, and the one
+  with the lowest training E1 is kept.
+
+Local-differences start. Two samples at nearby states differ in their
+actions mainly by ``A^+ (b_n - b_m)``, which lies in the task space (the row
+space of ``A``). The top principal directions of the action differences to
+the nearest neighbours therefore estimate the task space at each state;
+removing them from ``u`` estimates ``ns`` without knowing ``A``. The task
+space dimension is not known either, so every rank 1 ... d-1 gives one start
+and E1 decides.
+"""
+
+import numbers
+import warnings
+
+import numpy as np
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.neighbors import NearestNeighbors
+from sklearn.utils import check_random_state
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
+from sklearn.utils.parallel import Parallel, delayed
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklearn_nullspace._basis import RBFFeatures
+from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
+from sklearn_nullspace._local import (
+    mixture_weights,
+    place_centers,
+    receptive_weights,
+    with_bias,
+)
+from sklearn_nullspace.metrics import projection_error
+from sklearn_nullspace._validation import (
+    as_2d_targets,
+    check_groups,
+    check_known_groups,
+)
+
+__all__ = ["NullspaceComponentRegressor"]
+
+# Relative E1 below which a start is taken to be in the zero-residual basin.
+_ZERO_RESIDUAL = 1e-10
+# Local models whose receptive field holds less weight than this many
+# samples per parameter column are skipped (too little data).
+_MIN_EFFECTIVE_SAMPLES = 2.0
+# Samples lighter than this in a receptive field are left out of its fit.
+_MIN_WEIGHT = 1e-6
+
+
+def local_nullspace_targets(X, U, rank, n_neighbors=10):
+    """Estimate ``ns`` by removing the local task-space directions from ``u``.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+        States of one task space.
+    U : ndarray of shape (n_samples, d)
+        Actions.
+    rank : int
+        Assumed task-space dimension ``k`` (1 <= k < d).
+    n_neighbors : int, default=10
+        Neighbours whose action differences estimate the task space.
+
+    Returns
+    -------
+    ns_estimate : ndarray of shape (n_samples, d)
+    """
+    n_neighbors = min(n_neighbors, len(X) - 1)
+    if n_neighbors < 1:
+        return U.copy()
+    nn = NearestNeighbors(n_neighbors=n_neighbors + 1).fit(X)
+    idx = nn.kneighbors(X, return_distance=False)[:, 1:]
+    diffs = U[idx] - U[:, None, :]
+    scatter = np.einsum("nki,nkj->nij", diffs, diffs)
+    _, vecs = np.linalg.eigh(scatter)
+    task = vecs[:, :, -rank:]  # largest variance: the task directions
+    return U - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, U))
+
+
+class _Subproblem:
+    """One weighted E1 fit: orthonormal features, actions, weights, penalty."""
+
+    def __init__(self, features, U, weights, alpha, rcond):
+        self.basis = Orthonormal(features, weights, rcond=rcond)
+        self.U = U
+        self.weights = weights
+        self.penalty = alpha / self.basis.svals**2 if alpha > 0 else None
+        w = np.ones(len(U)) if weights is None else weights
+        self.scale = float(w @ (U * U).sum(axis=1))
+        mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
+        self.eps2 = 1e-12 * mean_sq
+
+    def least_squares(self, T):
+        """Coefficients of the (weighted) least-squares fit of targets ``T``."""
+        Tw = T if self.weights is None else T * self.weights[:, None]
+        return (self.basis.Q.T @ Tw).T
+
+    def run(self, C0, max_iter, tol, lam0=None):
+        return levenberg_marquardt_e1(
+            self.basis.Q,
+            self.U,
+            C0,
+            weights=self.weights,
+            penalty=self.penalty,
+            eps2=self.eps2,
+            max_iter=max_iter,
+            tol=tol,
+            lam0=lam0,
+        )
+
+
+class _ParametricComponent:
+    """``v(x) = W phi(x)`` for one group."""
+
+    def __init__(self, basis, coef):
+        self.basis = basis
+        self.coef = coef
+
+    def predict(self, X):
+        return self.basis.transform(X) @ self.coef.T
+
+
+class _LocalLinearComponent:
+    """Mixture of local linear models ``B_m (x - c_m, 1)`` for one group."""
+
+    def __init__(self, centers, sigma2, coefs):
+        self.centers = centers
+        self.sigma2 = sigma2
+        self.coefs = coefs  # (n_models, d, n_features + 1)
+
+    def predict(self, X):
+        mix = mixture_weights(X, self.centers, self.sigma2)
+        out = np.zeros((len(X), self.coefs.shape[1]))
+        for m, center in enumerate(self.centers):
+            out += mix[:, m : m + 1] * (with_bias(X - center) @ self.coefs[m].T)
+        return out
+
+
+class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
+    """Step 1: learn the nullspace component of the actions, per task space.
+
+    Fits one model ``v_k(x)`` of the nullspace component ``ns = N pi`` for each
+    group ``k`` of samples recorded under the same (unknown) task constraint,
+    by minimising the projection error E1 (paper eq. 8) with
+    Levenberg-Marquardt and the analytic Jacobian.
+
+    Parameters
+    ----------
+    basis : transformer or None, default=None
+        Feature map for ``model="parametric"``; cloned and fitted on each
+        group's own states. ``None`` means ``RBFFeatures(n_centers=36)``.
+    model : {"parametric", "local_linear"}, default="parametric"
+        ``"parametric"``: ``v(x) = W phi(x)`` (paper Sec. III-A).
+        ``"local_linear"``: locally weighted linear models with Gaussian
+        receptive fields of variance ``sigma2`` (paper Sec. III-B).
+    sigma2 : float, default=0.25
+        Receptive-field variance of the local linear models.
+    init : {"auto", "direct", "differences"}, default="auto"
+        Starting fits: ``"direct"`` is the least-squares fit of ``u`` (the
+        authors' toolbox), ``"differences"`` the local-differences estimates
+        of ``ns`` (module docstring), ``"auto"`` both.
+    n_restarts : int, default=8
+        Additional starts: random perturbations of the starting fits.
+    alpha : float, default=0.0
+        Ridge penalty ``alpha * ||W||^2``.
+    max_iter : int, default=300
+        Maximum number of LM iterations per start.
+    tol : float, default=1e-10
+        Relative tolerance of the LM stopping rules.
+    n_jobs : int or None, default=None
+        Parallel jobs over groups, local models and starts (joblib).
+    random_state : int, RandomState instance or None, default=None
+        Seeds the restarts and the default basis. Results are the same for
+        any ``n_jobs``.
+    verbose : int, default=0
+        Verbosity of the joblib loops.
+
+    Attributes
+    ----------
+    groups_ : ndarray of shape (n_groups,)
+        The group labels seen in fit, sorted.
+    models_ : dict
+        Fitted model of each group label.
+    training_error_ : ndarray of shape (n_groups,)
+        Training E1 of each group, normalised by the total variance of its
+        actions (:func:`~sklearn_nullspace.metrics.projection_error`).
+    n_iter_ : ndarray of shape (n_groups,)
+        LM iterations of the kept start (summed over local models).
+    converged_ : ndarray of shape (n_groups,)
+        Whether every kept LM run stopped on its tolerance.
+    n_local_models_ : ndarray of shape (n_groups,)
+        Local models per group (``model="local_linear"`` only).
+    n_skipped_local_models_ : ndarray of shape (n_groups,)
+        Local models left out for too little data (``"local_linear"`` only).
+    n_features_in_ : int
+        Number of features seen during fit.
+    feature_names_in_ : ndarray of shape (n_features_in_,)
+        Names of features seen during fit, when ``X`` has string column names.
+
+    References
+    ----------
+    C. Towell, M. Howard, S. Vijayakumar. Learning Nullspace Policies. IROS 2010.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(-1, 1, size=(200, 2))
+    >>> ns = -0.1 * X * [0.0, 1.0]               # N = diag(0, 1), pi = -0.1 x
+    >>> U = ns + [1.0, 0.0] * rng.uniform(-1, 1, size=(200, 1))
+    >>> est = NullspaceComponentRegressor(RBFFeatures(9, centers="grid"),
+    ...                                   random_state=0).fit(X, U)
+    >>> bool(np.abs(est.predict(X) - ns).max() < 1e-3)
+    True
+    """
+
+    __metadata_request__fit = {"groups": True}
+    __metadata_request__predict = {"groups": True}
+    __metadata_request__score = {"groups": True}
+
+    _parameter_constraints = {
+        "basis": [HasMethods(["fit", "transform"]), None],
+        "model": [StrOptions({"parametric", "local_linear"})],
+        "sigma2": [Interval(numbers.Real, 0, None, closed="neither")],
+        "init": [StrOptions({"auto", "direct", "differences"})],
+        "n_restarts": [Interval(numbers.Integral, 0, None, closed="left")],
+        "alpha": [Interval(numbers.Real, 0, None, closed="left")],
+        "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
+        "tol": [Interval(numbers.Real, 0, None, closed="left")],
+        "n_jobs": [numbers.Integral, None],
+        "random_state": ["random_state"],
+        "verbose": ["verbose"],
+    }
+
+    def __init__(
+        self,
+        basis=None,
+        *,
+        model="parametric",
+        sigma2=0.25,
+        init="auto",
+        n_restarts=8,
+        alpha=0.0,
+        max_iter=300,
+        tol=1e-10,
+        n_jobs=None,
+        random_state=None,
+        verbose=0,
+    ):
+        self.basis = basis
+        self.model = model
+        self.sigma2 = sigma2
+        self.init = init
+        self.n_restarts = n_restarts
+        self.alpha = alpha
+        self.max_iter = max_iter
+        self.tol = tol
+        self.n_jobs = n_jobs
+        self.random_state = random_state
+        self.verbose = verbose
+
+    def fit(self, X, Y, groups=None):
+        """Fit one nullspace-component model per group.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        Y : array-like of shape (n_samples, d) or (n_samples,)
+            Observed actions ``u``.
+        groups : array-like of shape (n_samples,), default=None
+            Task-space label of each sample; ``None`` means one group.
+
+        Returns
+        -------
+        self : NullspaceComponentRegressor
+            The fitted estimator.
+        """
+        self._validate_params()
+        X, Y = validate_data(self, X, Y, multi_output=True, y_numeric=True)
+        X = np.asarray(X, dtype=np.float64)
+        U, self._y_1d = as_2d_targets(Y)
+        groups = check_groups(groups, len(X))
+        self.groups_ = np.unique(groups)
+        rng = check_random_state(self.random_state)
+        basis_seed = rng.randint(np.iinfo(np.int32).max)
+
+        problems, owners, locals_ = [], [], {}
+        for label in self.groups_:
+            mask = groups == label
+            Xg, Ug = X[mask], U[mask]
+            _check_group_data(label, Xg, Ug, self.model)
+            targets = self._initial_targets(Xg, Ug)
+            if self.model == "parametric":
+                basis = clone(self.basis) if self.basis is not None else RBFFeatures()
+                _seed_basis(basis, basis_seed)
+                features = basis.fit_transform(Xg)
+                if features.shape[0] < features.shape[1]:
+                    raise ValueError(
+                        f"group {label!r} has {len(Xg)} sample(s), fewer than the "
+                        f"{features.shape[1]} basis functions of its model."
+                    )
+                locals_[label] = basis
+                problems.append((_Subproblem(features, Ug, None, self.alpha, 1e-10), targets))
+                owners.append((label, 0))
+            else:
+                centers = place_centers(Xg, self.sigma2)
+                weights = receptive_weights(Xg, centers, self.sigma2)
+                locals_[label] = (centers, np.zeros(len(centers), dtype=bool))
+                n_params_col = Xg.shape[1] + 1
+                for m in range(len(centers)):
+                    keep = weights[:, m] > _MIN_WEIGHT
+                    if weights[keep, m].sum() < _MIN_EFFECTIVE_SAMPLES * n_params_col:
+                        locals_[label][1][m] = True
+                        continue
+                    feats = with_bias(Xg[keep] - centers[m])
+                    sub = _Subproblem(feats, Ug[keep], weights[keep, m], self.alpha, 1e-10)
+                    problems.append((sub, [T[keep] for T in targets]))
+                    owners.append((label, m))
+
+        starts = [self._starts(sub, targets, rng) for sub, targets in problems]
+        results = self._run_starts([p for p, _ in problems], starts)
+        self._store(X, U, groups, problems, owners, results, locals_)
+        return self
+
+    def _initial_targets(self, Xg, Ug):
+        """Targets whose least-squares fits are the deterministic starts."""
+        targets = []
+        if self.init in ("auto", "direct"):
+            targets.append(Ug)
+        if self.init in ("auto", "differences"):
+            for rank in range(1, Ug.shape[1]):
+                targets.append(local_nullspace_targets(Xg, Ug, rank))
+        return targets or [Ug]
+
+    def _starts(self, sub, targets, rng):
+        """Deterministic starts followed by ``n_restarts`` perturbed ones."""
+        base = [sub.least_squares(T) for T in targets]
+        starts = list(base)
+        for i in range(self.n_restarts):
+            C = base[i % len(base)]
+            # Perturbation of half the coefficients' RMS: measured to keep
+            # about half the starts in the global basin (random weights: ~0).
+            rms = np.linalg.norm(C) / np.sqrt(C.size) + np.finfo(float).tiny
+            starts.append(C + 0.5 * rms * rng.standard_normal(C.shape))
+        return starts
+
+    def _run_starts(self, subs, starts):
+        """Screen every start briefly, continue the best, keep the lowest E1."""
+        screen_iter = min(30, self.max_iter)
+        parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
+        jobs = [(i, j) for i, s in enumerate(starts) for j in range(len(s))]
+        screened = parallel(
+            delayed(subs[i].run)(starts[i][j], screen_iter, self.tol) for i, j in jobs
+        )
+        by_problem = [[] for _ in subs]
+        for (i, _), res in zip(jobs, screened):
+            by_problem[i].append(res)
+        todo = []
+        for i, runs in enumerate(by_problem):
+            order = np.argsort([r.objective for r in runs], kind="stable")
+            if runs[order[0]].e1 <= _ZERO_RESIDUAL * subs[i].scale:
+                keep = order[:1]
+            else:
+                keep = order[: int(np.ceil(len(runs) / 2))]
+            todo += [(i, j) for j in keep if not runs[j].converged]
+        remaining = self.max_iter - screen_iter
+        if remaining > 0 and todo:
+            continued = parallel(
+                delayed(subs[i].run)(
+                    by_problem[i][j].coef, remaining, self.tol, by_problem[i][j].lam
+                )
+                for i, j in todo
+            )
+            for (i, j), res in zip(todo, continued):
+                res.n_iter += screen_iter
+                by_problem[i][j] = res
+        return [min(runs, key=lambda r: r.objective) for runs in by_problem]
+
+    def _store(self, X, U, groups, problems, owners, results, locals_):
+        n_groups = len(self.groups_)
+        self.models_ = {}
+        self.n_iter_ = np.zeros(n_groups, dtype=int)
+        self.converged_ = np.ones(n_groups, dtype=bool)
+        coefs = {label: {} for label in self.groups_}
+        for (label, m), (sub, _), res in zip(owners, problems, results):
+            g = int(np.searchsorted(self.groups_, label))
+            self.n_iter_[g] += res.n_iter
+            self.converged_[g] &= res.converged
+            coefs[label][m] = sub.basis.to_weights(res.coef)
+        if self.model == "local_linear":
+            self.n_local_models_ = np.zeros(n_groups, dtype=int)
+            self.n_skipped_local_models_ = np.zeros(n_groups, dtype=int)
+        for g, label in enumerate(self.groups_):
+            if self.model == "parametric":
+                self.models_[label] = _ParametricComponent(locals_[label], coefs[label][0])
+                continue
+            centers, skipped = locals_[label]
+            if skipped.all():
+                raise ValueError(
+                    f"group {label!r}: every local model has too little data "
+                    f"(sigma2={self.sigma2}); use a larger sigma2 or more samples."
+                )
+            used = np.flatnonzero(~skipped)
+            stacked = np.stack([coefs[label][m] for m in used])
+            self.models_[label] = _LocalLinearComponent(centers[used], self.sigma2, stacked)
+            self.n_local_models_[g] = len(centers)
+            self.n_skipped_local_models_[g] = int(skipped.sum())
+        self.training_error_ = np.array(
+            [
+                projection_error(U[groups == lab], self.models_[lab].predict(X[groups == lab]))
+                for lab in self.groups_
+            ]
+        )
+        if not self.converged_.all():
+            warnings.warn(
+                "Levenberg-Marquardt stopped on its iteration limit "
+                f"(max_iter={self.max_iter}) for group(s) "
+                f"{self.groups_[~self.converged_].tolist()}; increase max_iter.",
+                ConvergenceWarning,
+            )
+
+    def predict(self, X, groups=None):
+        """Predict the nullspace component of each row under its group's constraint.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        groups : array-like of shape (n_samples,), default=None
+            Group label of each row; may be omitted when one group was fitted.
+
+        Returns
+        -------
+        ns : ndarray of shape (n_samples, d) or (n_samples,)
+            Predicted nullspace components.
+        """
+        check_is_fitted(self)
+        X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
+        groups = self._check_predict_groups(groups, len(X))
+        out = None
+        for label in np.unique(groups):
+            mask = groups == label
+            pred = self.models_[label].predict(X[mask])
+            if out is None:
+                out = np.zeros((len(X), pred.shape[1]))
+            out[mask] = pred
+        return out[:, 0] if self._y_1d else out
+
+    def _check_predict_groups(self, groups, n_samples):
+        if groups is None:
+            if len(self.groups_) != 1:
+                raise ValueError(
+                    f"groups is required: the model was fitted on {len(self.groups_)} "
+                    f"groups {self.groups_.tolist()}."
+                )
+            return np.full(n_samples, self.groups_[0], dtype=self.groups_.dtype)
+        groups = check_groups(groups, n_samples)
+        check_known_groups(groups, self.groups_)
+        return groups
+
+    def score(self, X, Y, groups=None, sample_weight=None):
+        """One minus the normalised projection error E1; needs no ground truth.
+
+        ``1 - sum_n w_n ||P~_n u_n - v_n||^2 / sum_n w_n ||u_n - mean(u)||^2`` with
+        ``v_n`` the prediction for row n's group. 1 is a perfect fit; a model
+        that predicts ``v = 0`` scores about 0.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        Y : array-like of shape (n_samples, d) or (n_samples,)
+            Observed actions.
+        groups : array-like of shape (n_samples,), default=None
+            Group labels (seen in fit).
+        sample_weight : array-like of shape (n_samples,), default=None
+            Sample weights.
+
+        Returns
+        -------
+        score : float
+        """
+        U, _ = as_2d_targets(Y)
+        V = self.predict(X, groups).reshape(U.shape)
+        return 1.0 - projection_error(U, V, sample_weight=sample_weight)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.regressor_tags.poor_score = True  # score() is 1 - E1, not R^2
+        return tags
+
+
+def _check_group_data(label, Xg, Ug, model):
+    min_samples = 2 if model == "parametric" else Xg.shape[1] + 2
+    if len(Xg) < min_samples:
+        raise ValueError(
+            f"group {label!r} has {len(Xg)} sample(s); the {model} model needs "
+            f"at least {min_samples}."
+        )
+    if not np.any(Ug):
+        raise ValueError(
+            f"all actions of group {label!r} are zero: there is no motion to learn "
+            "a nullspace component from."
+        )
+
+
+def _seed_basis(basis, seed):
+    """Give an unseeded basis the estimator's seed, for repeatable fits."""
+    params = basis.get_params(deep=False)
+    if "random_state" in params and params["random_state"] is None:
+        basis.set_params(random_state=seed)

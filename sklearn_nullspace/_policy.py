@@ -1,0 +1,233 @@
+"""Step 2: constraint-consistent learning (CCL) of the policy, in closed form.
+
+Given samples ``(x_n, v_n)`` where ``v_n`` is the (estimated) nullspace
+component of motion, CCL fits the policy that is most consistent with them
+(paper eq. 5, applied to step 1's outputs):
+
+    min sum_n || v_n - P_n pi(x_n) ||^2,   P_n = v_n v_n^T / ||v_n||^2.
+
+For ``v_n != 0`` each term is ``(||v_n|| - v_hat_n . pi(x_n))^2``: linear in the
+policy weights. For ``pi = W phi(x)`` the design rows are
+``kron(v_hat_n, phi_n)`` and the targets ``||v_n||``, so the solution is one
+symmetric linear solve of ``sum_n kron(v_hat v_hat^T, phi phi^T)``. It works
+whatever the rank of the constraints: ``v_hat . pi = ||ns||`` holds for the
+true policy whenever ``v`` is parallel to ``ns``.
+
+Rows with ``v_n ~ 0`` carry no direction and are left out.
+"""
+
+import numbers
+
+import numpy as np
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklearn_nullspace._basis import RBFFeatures
+from sklearn_nullspace._lm import Orthonormal, khatri_rao_gram, khatri_rao_rhs
+from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
+from sklearn_nullspace._validation import as_2d_targets
+from sklearn_nullspace.metrics import inconsistency_error
+
+__all__ = ["ConstraintConsistentPolicy"]
+
+# Rows with ||v|| below this fraction of the RMS norm carry no direction.
+_ZERO_NORM = 1e-10
+_MIN_WEIGHT = 1e-6
+
+
+def consistent_least_squares(features, V, weights=None, alpha=0.0, rcond=1e-10):
+    """Closed-form CCL weights ``W`` (d, m) for features (n, m) and targets V (n, d).
+
+    Minimises ``sum_n w_n (||v_n|| - v_hat_n . W f_n)^2 + alpha ||W||^2``. The
+    features are orthonormalised first and the normal equations solved by an
+    eigen-decomposition with relative cut-off ``rcond``, so directions the data
+    cannot identify (e.g. the part of the policy every constraint hides) get
+    the minimum-norm answer instead of noise.
+    """
+    norms = np.linalg.norm(V, axis=1)
+    basis = Orthonormal(features, weights, rcond=rcond)
+    directions = V / np.where(norms > 0, norms, 1.0)[:, None]
+    H = khatri_rao_gram(directions, basis.Q, weights)
+    rhs = khatri_rao_rhs(directions, basis.Q, norms, weights).ravel()
+    if alpha > 0:
+        H[np.diag_indices_from(H)] += np.tile(alpha / basis.svals**2, V.shape[1])
+    evals, evecs = np.linalg.eigh(H)
+    keep = evals > rcond * max(evals.max(), np.finfo(float).tiny)
+    coef = evecs[:, keep] @ ((evecs[:, keep].T @ rhs) / evals[keep])
+    return basis.to_weights(coef.reshape(V.shape[1], basis.rank))
+
+
+class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator):
+    """Step 2: the policy most consistent with observed nullspace motion (CCL).
+
+    Fit it on step 1's predictions to recover the policy (the two-step
+    method), or on raw actions for the paper's eq. (5) baseline (valid only
+    when the task-space commands ``b`` are zero).
+
+    Parameters
+    ----------
+    basis : transformer or None, default=None
+        Feature map for ``model="parametric"``, cloned and fitted on all states.
+        ``None`` means ``RBFFeatures(n_centers=100)``.
+    model : {"parametric", "local_linear"}, default="parametric"
+        ``"parametric"``: ``pi(x) = W phi(x)``; ``"local_linear"``: locally
+        weighted linear models with receptive-field variance ``sigma2``.
+    sigma2 : float, default=0.25
+        Receptive-field variance of the local linear models.
+    alpha : float, default=0.0
+        Ridge penalty on the weights.
+    random_state : int, RandomState instance or None, default=None
+        Seeds the default basis's k-means.
+
+    Attributes
+    ----------
+    basis_ : transformer
+        Fitted feature map (``"parametric"``).
+    coef_ : ndarray of shape (d, n_basis)
+        Policy weights (``"parametric"``).
+    centers_ : ndarray of shape (n_local_models, n_features)
+        Local-model centres (``"local_linear"``).
+    local_coefs_ : ndarray of shape (n_local_models, d, n_features + 1)
+        Local models ``B_m`` acting on ``(x - c_m, 1)`` (``"local_linear"``).
+    n_dropped_ : int
+        Training rows left out because their target had (near) zero norm.
+    n_features_in_ : int
+        Number of features seen during fit.
+    feature_names_in_ : ndarray of shape (n_features_in_,)
+        Names of features seen during fit, when ``X`` has string column names.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_nullspace import ConstraintConsistentPolicy, LinearFeatures
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(-1, 1, size=(100, 2))
+    >>> pi = -X                                   # the policy to recover
+    >>> masks = np.where(rng.random((100, 1)) < .5, [1., 0.], [0., 1.])
+    >>> V = masks * pi                            # seen under two constraints
+    >>> est = ConstraintConsistentPolicy(LinearFeatures()).fit(X, V)
+    >>> bool(np.allclose(est.predict(X), pi))
+    True
+    """
+
+    _parameter_constraints = {
+        "basis": [HasMethods(["fit", "transform"]), None],
+        "model": [StrOptions({"parametric", "local_linear"})],
+        "sigma2": [Interval(numbers.Real, 0, None, closed="neither")],
+        "alpha": [Interval(numbers.Real, 0, None, closed="left")],
+        "random_state": ["random_state"],
+    }
+
+    def __init__(
+        self, basis=None, *, model="parametric", sigma2=0.25, alpha=0.0, random_state=None
+    ):
+        self.basis = basis
+        self.model = model
+        self.sigma2 = sigma2
+        self.alpha = alpha
+        self.random_state = random_state
+
+    def fit(self, X, Y, sample_weight=None):
+        """Fit the policy to nullspace-component samples.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        Y : array-like of shape (n_samples, d) or (n_samples,)
+            Nullspace components (step 1's predictions), or raw actions.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Sample weights.
+
+        Returns
+        -------
+        self : ConstraintConsistentPolicy
+            The fitted estimator.
+        """
+        self._validate_params()
+        X, Y = validate_data(self, X, Y, multi_output=True, y_numeric=True)
+        X = np.asarray(X, dtype=np.float64)
+        V, self._y_1d = as_2d_targets(Y)
+        w = np.ones(len(X)) if sample_weight is None else np.asarray(sample_weight, float)
+        norms = np.linalg.norm(V, axis=1)
+        rms = np.sqrt(np.mean(norms**2))
+        if rms == 0:
+            raise ValueError(
+                "all targets Y are zero: they carry no direction to learn a policy from."
+            )
+        informative = (norms > _ZERO_NORM * rms) & (w > 0)
+        self.n_dropped_ = int((~informative).sum())
+        X, V, w = X[informative], V[informative], w[informative]
+        if self.model == "parametric":
+            basis = clone(self.basis) if self.basis is not None else RBFFeatures(100)
+            if "random_state" in basis.get_params() and basis.get_params()["random_state"] is None:
+                basis.set_params(random_state=self.random_state)
+            features = basis.fit_transform(X)
+            self.basis_ = basis
+            self.coef_ = consistent_least_squares(features, V, w, self.alpha)
+        else:
+            centers = place_centers(X, self.sigma2)
+            weights = receptive_weights(X, centers, self.sigma2) * w[:, None]
+            coefs = []
+            for m, center in enumerate(centers):
+                keep = weights[:, m] > _MIN_WEIGHT
+                feats = with_bias(X[keep] - center)
+                coefs.append(
+                    consistent_least_squares(feats, V[keep], weights[keep, m], self.alpha)
+                )
+            self.centers_ = centers
+            self.local_coefs_ = np.stack(coefs)
+        return self
+
+    def predict(self, X):
+        """Predict the (unconstrained) policy ``pi(x)``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+
+        Returns
+        -------
+        pi : ndarray of shape (n_samples, d) or (n_samples,)
+            Policy outputs.
+        """
+        check_is_fitted(self)
+        X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
+        if self.model == "parametric":
+            out = self.basis_.transform(X) @ self.coef_.T
+        else:
+            mix = mixture_weights(X, self.centers_, self.sigma2)
+            out = np.zeros((len(X), self.local_coefs_.shape[1]))
+            for m, center in enumerate(self.centers_):
+                out += mix[:, m : m + 1] * (with_bias(X - center) @ self.local_coefs_[m].T)
+        return out[:, 0] if self._y_1d else out
+
+    def score(self, X, Y, sample_weight=None):
+        """One minus the normalised inconsistency; needs no ground truth.
+
+        ``1 - sum_n w_n ||y_n - P_n pi(x_n)||^2 / sum_n w_n ||y_n - mean(y)||^2``
+        with ``P_n = y_n y_n^T / ||y_n||^2`` (paper eq. 5 on held-out data).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        Y : array-like of shape (n_samples, d) or (n_samples,)
+            Nullspace components or actions.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Sample weights.
+
+        Returns
+        -------
+        score : float
+        """
+        V, _ = as_2d_targets(Y)
+        pi = self.predict(X).reshape(V.shape)
+        return 1.0 - inconsistency_error(V, pi, sample_weight=sample_weight)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.regressor_tags.poor_score = True  # score() is consistency, not R^2
+        return tags

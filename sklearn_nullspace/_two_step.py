@@ -1,0 +1,231 @@
+"""The two-step method (paper Algorithm 1) as one estimator."""
+
+import numpy as np
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
+from sklearn.utils._param_validation import HasMethods
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklearn_nullspace._nullspace import NullspaceComponentRegressor
+from sklearn_nullspace._policy import ConstraintConsistentPolicy
+from sklearn_nullspace._validation import as_2d_targets, check_groups
+from sklearn_nullspace.metrics import total_variance
+
+__all__ = ["TwoStepNullspaceLearner"]
+
+
+class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
+    """Learn the redundancy-resolution policy from demonstrations of many tasks.
+
+    Step 1 (``nullspace``) learns the nullspace component of the actions
+    separately for each group of samples recorded under the same task
+    constraint; step 2 (``policy``) fits one policy consistent with all of
+    them by constraint-consistent learning. Neither the constraints ``A`` nor
+    the task commands ``b`` need to be known: only which task space each
+    sample was recorded in.
+
+    Parameters
+    ----------
+    nullspace : estimator or None, default=None
+        Step-1 estimator; ``None`` means ``NullspaceComponentRegressor()``.
+    policy : estimator or None, default=None
+        Step-2 estimator; ``None`` means ``ConstraintConsistentPolicy()``.
+
+    Attributes
+    ----------
+    nullspace_ : NullspaceComponentRegressor
+        Fitted step-1 estimator.
+    policy_ : ConstraintConsistentPolicy
+        Fitted step-2 estimator.
+    groups_ : ndarray of shape (n_groups,)
+        Group labels seen in fit.
+    n_features_in_ : int
+        Number of features seen during fit.
+    feature_names_in_ : ndarray of shape (n_features_in_,)
+        Names of features seen during fit, when ``X`` has string column names.
+
+    Notes
+    -----
+    ``score`` needs no ground truth, so it can drive ``GridSearchCV`` on real
+    demonstrations; see :meth:`score`.
+
+    References
+    ----------
+    C. Towell, M. Howard, S. Vijayakumar. Learning Nullspace Policies. IROS 2010.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_nullspace import TwoStepNullspaceLearner
+    >>> from sklearn_nullspace import NullspaceComponentRegressor
+    >>> from sklearn_nullspace import ConstraintConsistentPolicy, LinearFeatures
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(-1, 1, size=(400, 2))
+    >>> groups = np.repeat([0, 1], 200)
+    >>> task = np.where(groups[:, None] == 0, [1.0, 0.0], [0.0, 1.0])  # A_k
+    >>> pi = -0.5 * X
+    >>> U = (1 - task) * pi + task * rng.uniform(-1, 1, size=(400, 1))
+    >>> est = TwoStepNullspaceLearner(
+    ...     NullspaceComponentRegressor(LinearFeatures(), random_state=0),
+    ...     ConstraintConsistentPolicy(LinearFeatures())).fit(X, U, groups)
+    >>> bool(np.abs(est.predict(X) - pi).max() < 1e-6)
+    True
+    """
+
+    __metadata_request__fit = {"groups": True}
+    __metadata_request__score = {"groups": True}
+
+    _parameter_constraints = {
+        "nullspace": [HasMethods(["fit", "predict"]), None],
+        "policy": [HasMethods(["fit", "predict"]), None],
+    }
+
+    def __init__(self, nullspace=None, policy=None):
+        self.nullspace = nullspace
+        self.policy = policy
+
+    def _make_nullspace(self):
+        return clone(self.nullspace) if self.nullspace is not None else NullspaceComponentRegressor()
+
+    def fit(self, X, Y, groups=None):
+        """Fit step 1 per group, then step 2 on all step-1 predictions.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        Y : array-like of shape (n_samples, d) or (n_samples,)
+            Observed actions.
+        groups : array-like of shape (n_samples,), default=None
+            Task-space label of each sample; ``None`` means one task space.
+
+        Returns
+        -------
+        self : TwoStepNullspaceLearner
+            The fitted estimator.
+        """
+        self._validate_params()
+        X, Y = validate_data(self, X, Y, multi_output=True, y_numeric=True)
+        groups = check_groups(groups, len(X))
+        self.nullspace_ = self._make_nullspace().fit(X, Y, groups=groups)
+        self.groups_ = self.nullspace_.groups_
+        V = self.nullspace_.predict(X, groups=groups)
+        policy = clone(self.policy) if self.policy is not None else ConstraintConsistentPolicy()
+        self.policy_ = policy.fit(X, V)
+        return self
+
+    def predict(self, X):
+        """Predict the learnt policy ``pi(x)`` (unconstrained).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+
+        Returns
+        -------
+        pi : ndarray of shape (n_samples, d) or (n_samples,)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False)
+        return self.policy_.predict(X)
+
+    def predict_nullspace(self, X, groups=None):
+        """Predict the nullspace component under each row's (seen) task space.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        groups : array-like of shape (n_samples,), default=None
+            Task-space labels seen in fit (optional with one group).
+
+        Returns
+        -------
+        ns : ndarray of shape (n_samples, d) or (n_samples,)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False)
+        return self.nullspace_.predict(X, groups=groups)
+
+    def decompose(self, X, Y, groups=None):
+        """Split observed actions into task-space and nullspace parts.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        Y : array-like of shape (n_samples, d) or (n_samples,)
+            Observed actions.
+        groups : array-like of shape (n_samples,), default=None
+            Task-space labels seen in fit (optional with one group).
+
+        Returns
+        -------
+        task_part : ndarray of shape (n_samples, d) or (n_samples,)
+            ``Y - ns``: the estimated ``A^+ b``.
+        nullspace_part : ndarray of shape (n_samples, d) or (n_samples,)
+            The estimated ``N pi``.
+        """
+        ns = self.predict_nullspace(X, groups)
+        Y = np.asarray(Y, dtype=np.float64).reshape(ns.shape)
+        return Y - ns, ns
+
+    def score(self, X, Y, groups=None, sample_weight=None):
+        """Consistency of the policy with held-out actions; needs no ground truth.
+
+        For each row, ``v_n`` is the nullspace component estimated for its task
+        space: the fitted step-1 model for a task space seen in fit, and for an
+        unseen one a step-1 model fitted here on the given rows of that task
+        space (same settings as ``nullspace``). The score compares the
+        observation's component along ``v_hat_n`` with the policy's::
+
+            1 - sum_n w_n (v_hat_n . (y_n - pi(x_n)))^2
+                  / sum_n w_n ||y_n - mean(y)||^2
+
+        For the true policy and ``v = ns`` every term is zero, since
+        ``v_hat . y = ||ns|| = v_hat . pi``. Higher is better; 1 is perfect.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        Y : array-like of shape (n_samples, d) or (n_samples,)
+            Observed actions.
+        groups : array-like of shape (n_samples,), default=None
+            Task-space labels; labels not seen in fit are allowed. ``None``
+            means the single task space seen in fit, or one new task space.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Sample weights.
+
+        Returns
+        -------
+        score : float
+        """
+        check_is_fitted(self)
+        X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
+        U, _ = as_2d_targets(Y)
+        if groups is None and len(self.groups_) == 1:
+            groups = np.full(len(X), self.groups_[0], dtype=self.groups_.dtype)
+        groups = check_groups(groups, len(X))
+        V = np.zeros_like(U)
+        for label in np.unique(groups):
+            mask = groups == label
+            if label in self.groups_:
+                pred = self.nullspace_.predict(X[mask], groups=groups[mask])
+            else:
+                pred = self._make_nullspace().fit(X[mask], U[mask]).predict(X[mask])
+            V[mask] = np.asarray(pred).reshape(-1, U.shape[1])
+        pi = np.asarray(self.policy_.predict(X)).reshape(U.shape)
+        norms = np.linalg.norm(V, axis=1)
+        directions = V / np.where(norms > 0, norms, 1.0)[:, None]
+        sq = np.einsum("ij,ij->i", directions, U - pi) ** 2
+        w = None if sample_weight is None else np.asarray(sample_weight, dtype=float)
+        total = total_variance(U, sample_weight=w)
+        if total <= 0:
+            raise ValueError("Y has zero variance; the score is undefined.")
+        return 1.0 - float(np.average(sq, weights=w)) / total
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.regressor_tags.poor_score = True  # score() is consistency, not R^2
+        return tags

@@ -1,0 +1,219 @@
+"""Normalised errors of the paper (DESIGN 2.4).
+
+Each error is a mean squared error divided by a *total variance*: the sum
+over output dimensions of the per-dimension variance of a reference, so 1.0
+is as bad as predicting the reference's mean. As in the authors' toolbox,
+the constrained policy error is normalised by the variance of the true
+policy ``pi``, not of ``N pi``: keep it so, or the numbers are not comparable.
+Variances use ``ddof=0``.
+
+``nullspace_error``, ``unconstrained_policy_error`` and
+``constrained_policy_error`` need ground truth, so they are for experiments on
+simulated plants. ``projection_error`` needs only the observed actions.
+"""
+
+import numpy as np
+from sklearn.utils.validation import check_array, check_consistent_length
+
+__all__ = [
+    "nullspace_error",
+    "projection_error",
+    "inconsistency_error",
+    "unconstrained_policy_error",
+    "constrained_policy_error",
+    "total_variance",
+]
+
+
+def _as_2d(name, a):
+    a = check_array(a, ensure_2d=False, dtype=np.float64, input_name=name)
+    if a.ndim == 1:
+        a = a[:, None]
+    if a.ndim != 2:
+        raise ValueError(f"{name} must be 1-D or 2-D, got shape {a.shape}.")
+    return a
+
+
+def _pair(name_true, y_true, name_pred, y_pred):
+    y_true, y_pred = _as_2d(name_true, y_true), _as_2d(name_pred, y_pred)
+    if y_true.shape != y_pred.shape:
+        raise ValueError(
+            f"{name_true} and {name_pred} must have the same shape, got "
+            f"{y_true.shape} and {y_pred.shape}."
+        )
+    return y_true, y_pred
+
+
+def _weights(sample_weight, n):
+    if sample_weight is None:
+        return None
+    w = check_array(sample_weight, ensure_2d=False, dtype=np.float64, input_name="sample_weight")
+    check_consistent_length(w, np.empty(n))
+    if np.any(w < 0):
+        raise ValueError("sample_weight must be non-negative.")
+    return w
+
+
+def _project(a, onto):
+    """Row-wise projection of ``a`` onto the direction of ``onto`` (0 where it is 0)."""
+    norm2 = (onto * onto).sum(axis=1)
+    safe = np.where(norm2 > 0, norm2, 1.0)
+    return ((a * onto).sum(axis=1) / safe)[:, None] * onto
+
+
+def total_variance(Y, *, sample_weight=None):
+    """Sum over columns of the (weighted) variance of ``Y``.
+
+    Parameters
+    ----------
+    Y : array-like of shape (n_samples, d)
+        Reference values.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights.
+
+    Returns
+    -------
+    total : float
+    """
+    Y = _as_2d("Y", Y)
+    w = _weights(sample_weight, len(Y))
+    mean = np.average(Y, axis=0, weights=w)
+    return float(np.average(((Y - mean) ** 2).sum(axis=1), weights=w))
+
+
+def _normalised(sq_err, reference, sample_weight):
+    w = _weights(sample_weight, len(sq_err))
+    mse = float(np.average(sq_err, weights=w))
+    total = total_variance(reference, sample_weight=w)
+    if total <= 0:
+        raise ValueError(
+            "the reference has zero variance, so the normalised error is undefined."
+        )
+    return mse / total
+
+
+def nullspace_error(ns_true, ns_pred, *, sample_weight=None):
+    """Normalised error in the nullspace component, E_ns (paper eq. 6).
+
+    ``mean_n ||ns_n - ns_pred_n||^2 / total_variance(ns_true)``.
+
+    Parameters
+    ----------
+    ns_true : array-like of shape (n_samples, d)
+        True nullspace components ``N pi``.
+    ns_pred : array-like of shape (n_samples, d)
+        Predicted nullspace components.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights.
+
+    Returns
+    -------
+    error : float
+    """
+    ns_true, ns_pred = _pair("ns_true", ns_true, "ns_pred", ns_pred)
+    return _normalised(((ns_true - ns_pred) ** 2).sum(axis=1), ns_true, sample_weight)
+
+
+def projection_error(u, ns_pred, *, sample_weight=None):
+    """Normalised projection error E1 (paper eq. 8); needs no ground truth.
+
+    ``mean_n ||P~_n u_n - v_n||^2 / total_variance(u)`` with
+    ``P~_n = v_n v_n^T / ||v_n||^2`` and ``v = ns_pred``. Where ``v_n = 0`` the
+    projection is zero and the row contributes nothing.
+
+    Parameters
+    ----------
+    u : array-like of shape (n_samples, d)
+        Observed actions.
+    ns_pred : array-like of shape (n_samples, d)
+        Predicted nullspace components ``v``.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights.
+
+    Returns
+    -------
+    error : float
+    """
+    u, v = _pair("u", u, "ns_pred", ns_pred)
+    return _normalised(((_project(u, v) - v) ** 2).sum(axis=1), u, sample_weight)
+
+
+def inconsistency_error(y, pi_pred, *, sample_weight=None):
+    """Normalised inconsistency of a policy with observations (paper eq. 5).
+
+    ``mean_n ||y_n - P_n pi_pred_n||^2 / total_variance(y)`` with
+    ``P_n = y_n y_n^T / ||y_n||^2``: the CCL objective, zero when the policy's
+    component along every observation equals the observation. Rows with
+    ``y_n = 0`` have ``P_n = 0`` and contribute nothing. Needs no ground truth.
+
+    Parameters
+    ----------
+    y : array-like of shape (n_samples, d)
+        Observed (nullspace) motion.
+    pi_pred : array-like of shape (n_samples, d)
+        Policy outputs at the same states.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights.
+
+    Returns
+    -------
+    error : float
+    """
+    y, pi = _pair("y", y, "pi_pred", pi_pred)
+    return _normalised(((y - _project(pi, y)) ** 2).sum(axis=1), y, sample_weight)
+
+
+def unconstrained_policy_error(pi_true, pi_pred, *, sample_weight=None):
+    """Normalised unconstrained policy error, nUPE.
+
+    ``mean_n ||pi_n - pi_pred_n||^2 / total_variance(pi_true)``.
+
+    Parameters
+    ----------
+    pi_true : array-like of shape (n_samples, d)
+        True policy.
+    pi_pred : array-like of shape (n_samples, d)
+        Learnt policy.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights.
+
+    Returns
+    -------
+    error : float
+    """
+    pi_true, pi_pred = _pair("pi_true", pi_true, "pi_pred", pi_pred)
+    return _normalised(((pi_true - pi_pred) ** 2).sum(axis=1), pi_true, sample_weight)
+
+
+def constrained_policy_error(pi_true, pi_pred, N, *, sample_weight=None):
+    """Normalised constrained policy error, nCPE.
+
+    ``mean_n ||N_n (pi_n - pi_pred_n)||^2 / total_variance(pi_true)``: how well
+    the learnt policy reproduces the nullspace motion under the given
+    constraints. Normalised by the variance of ``pi`` (as in the authors'
+    toolbox), not of ``N pi``.
+
+    Parameters
+    ----------
+    pi_true : array-like of shape (n_samples, d)
+        True policy.
+    pi_pred : array-like of shape (n_samples, d)
+        Learnt policy.
+    N : array-like of shape (n_samples, d, d)
+        Nullspace projections ``I - A^+ A`` of each sample.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights.
+
+    Returns
+    -------
+    error : float
+    """
+    pi_true, pi_pred = _pair("pi_true", pi_true, "pi_pred", pi_pred)
+    N = check_array(N, ensure_2d=False, allow_nd=True, dtype=np.float64, input_name="N")
+    d = pi_true.shape[1]
+    if N.shape != (len(pi_true), d, d):
+        raise ValueError(
+            f"N must have shape (n_samples, d, d) = {(len(pi_true), d, d)}, got {N.shape}."
+        )
+    diff = np.einsum("nij,nj->ni", N, pi_true - pi_pred)
+    return _normalised((diff**2).sum(axis=1), pi_true, sample_weight)
