@@ -167,11 +167,12 @@ def rollout(policy, plant, task_space, target, x0, n_steps=200, *, dt=None, gain
 
     From ``x0``, repeat for ``t = 0 .. n_steps - 1``::
 
-        r_t = r(x_t),  A_t = J_task(x_t),  b_t = gain (r* - r_t),
+        r_t = r(x_t),  A_t = J_task(x_t),  b_t = gain (r* - r_t),   (*)
         u_t = A_t^+ b_t + (I - A_t^+ A_t) pi(x_t),  x_{t+1} = x_t + u_t dt.
 
-    This is how the datasets were generated, so the true policy reproduces
-    them; a fitted policy shows how it would resolve redundancy in any task
+    (*) except the plant's ``rate_rows`` (the LWR's orientations), which
+    start at ``r(x_0)`` and integrate ``r_{t+1} = r_t + dt (A_t u_t)``. This
+    is how the datasets were generated, so the true policy reproduces them; a fitted policy shows how it would resolve redundancy in any task
     space, seen in training or not. Several trajectories run at once when
     ``x0`` is 2-D.
 
@@ -209,7 +210,9 @@ def rollout(policy, plant, task_space, target, x0, n_steps=200, *, dt=None, gain
         X : ndarray of shape (n_steps + 1, d)
             States ``x_0 .. x_{n_steps}`` (joint trajectory).
         R : ndarray of shape (n_steps + 1, k)
-            Task-space trajectory ``r(x_t)``.
+            Task-space trajectory ``r_t`` (for the LWR's orientation
+            coordinates the integrated angular velocity, see
+            :class:`~sklearn_nullspace.datasets.KukaLWR`).
         U, ts, ns, pi : ndarray of shape (n_steps, d)
             Actions and their task and nullspace components, the policy.
         N : ndarray of shape (n_steps, d, d)

@@ -178,9 +178,16 @@ def _integrate(policy, plant, task_space, target, x0, n_steps, dt, gain):
     ``x0`` is (n, d), ``target`` (n, k), ``gain`` (n,); ``policy`` maps an
     (n, d) array to an (n, d) array. Returns time-major arrays: ``X`` and
     ``R`` with ``n_steps + 1`` rows, the others with ``n_steps`` rows.
+
+    Task coordinates listed in the plant's ``rate_rows`` (the LWR's
+    orientations, whose constraint rows are angular velocities) are not read
+    from the posture but integrated, ``r_{t+1} = r_t + dt (A u)_t``, from
+    their value at the start, so their rate is exactly the constraint row.
     """
     n, d = x0.shape
-    k = len(plant.task_rows(task_space))
+    rows = plant.task_rows(task_space)
+    k = len(rows)
+    integrated = np.isin(rows, getattr(plant, "rate_rows", ()))
     X = np.empty((n_steps + 1, n, d))
     R = np.empty((n_steps + 1, n, k))
     out = {
@@ -196,22 +203,25 @@ def _integrate(policy, plant, task_space, target, x0, n_steps, dt, gain):
         ]
     }
     X[0] = x0
+    R[0] = plant.task_position(x0, task_space)
     for t in range(n_steps):
         x = X[t]
-        R[t] = plant.task_position(x, task_space)
         A = plant.task_jacobian(x, task_space)
         b = gain[:, None] * (target - R[t])
         pi = policy(x)
         ts, ns, N = _decompose(A, b, pi)
         u = ts + ns
         X[t + 1] = x + dt * u
+        R[t + 1] = plant.task_position(X[t + 1], task_space)
+        if integrated.any():
+            rate = np.einsum("nkd,nd->nk", A[:, integrated], u)
+            R[t + 1][:, integrated] = R[t][:, integrated] + dt * rate
         for name, value in zip(
             ("U", "ts", "ns", "pi", "N", "A", "b"),
             (u, ts, ns, pi, N, A, b),
             strict=True,
         ):
             out[name][t] = value
-    R[n_steps] = plant.task_position(X[n_steps], task_space)
     out["X"] = X
     out["R"] = R
     return out
@@ -344,8 +354,12 @@ class _Plant:
 
     Subclasses define ``n_joints``, ``dt``, ``_task_rows`` (a dict from task
     space name to the row indices of :meth:`forward_kinematics`),
-    :meth:`forward_kinematics` and :meth:`jacobian`.
+    :meth:`forward_kinematics` and :meth:`jacobian`, and may list in
+    ``rate_rows`` the coordinates that movements integrate from the
+    Jacobian rows instead of reading them from the posture.
     """
+
+    rate_rows = ()
 
     @property
     def task_spaces(self):

@@ -8,15 +8,26 @@ the origin of frame 7 (the flange). Angles are in radians. At ``q = 0`` the
 arm points straight up with the flange at ``(0, 0, 1.178)`` and the base's
 orientation.
 
-Task coordinates ``r = (x, y, z, theta_x, theta_y, theta_z)``: the flange
-position and the rotation vector ``theta = log(R R_ref^T)`` (base frame) of
-the flange rotation ``R`` relative to its rotation ``R_ref`` at the reference
-posture. The constraint rows ``A`` are the geometric Jacobian: linear
-velocity, and angular velocity ``omega`` about the base axes. The rate of
-``theta`` equals ``omega`` to first order in ``|theta|``
-(``d theta / dt = omega + theta x omega / 2 + O(|theta|^2)``), exactly at the
-reference posture, so ``b = gain (theta* - theta)`` drives the orientation to
-its target.
+Task coordinates ``r = (x, y, z, theta_x, theta_y, theta_z)``. The
+constraint rows ``A`` are the geometric Jacobian: the flange's linear
+velocity and its angular velocity ``omega`` about the base axes. Angular
+velocity is the rate of no function of the posture, so the orientation
+coordinates are defined in two parts:
+
+- at a posture (:meth:`KukaLWR.forward_kinematics`, ``task_position``),
+  ``theta = log(R R_ref^T)``, the rotation vector (base frame) of the flange
+  rotation ``R`` relative to its rotation ``R_ref`` at the reference
+  posture. Its rate equals ``omega`` to first order in ``|theta|``
+  (``d theta / dt = omega - theta x omega / 2 + O(|theta|^2)``);
+- along a movement (the generators and
+  :func:`~sklearn_nullspace.control.rollout`), ``theta`` starts at that value
+  and then integrates the angular velocity, ``theta_{t+1} = theta_t + dt
+  omega_t``: the rotation accumulated about each fixed base axis. Its rate is
+  exactly the constraint row, so ``b = gain (theta* - theta)`` converges as
+  ``(1 - gain dt)^t`` like a position. (Reading ``log(R R_ref^T)`` at every
+  step instead couples the controlled rotation to the uncontrolled ones and
+  leaves tracking errors of a few hundredths of a radian in orientation-only
+  task spaces while the nullspace motion lasts.)
 
 Task spaces are named by the controlled coordinates: the position letters,
 then ``_theta`` and the rotation axes, e.g. ``"xyz"``, ``"xy_thetax"``,
@@ -97,6 +108,9 @@ class KukaLWR(_Plant):
     reference_posture : ndarray of shape (7,)
     coordinate_names : list of str
         ``["x", "y", "z", "theta_x", "theta_y", "theta_z"]``.
+    rate_rows : tuple of int
+        ``(3, 4, 5)``: the orientation coordinates, integrated from the
+        angular velocity along movements (see the module notes).
     task_spaces : tuple of str
         The valid task-space names (every non-empty subset of the six
         coordinates).
@@ -115,6 +129,7 @@ class KukaLWR(_Plant):
     n_joints = 7
     dt = 1.0
     coordinate_names = ["x", "y", "z", "theta_x", "theta_y", "theta_z"]
+    rate_rows = (3, 4, 5)
     _task_rows = _lwr_task_rows()
 
     def __init__(self, reference_posture=None):
@@ -226,14 +241,17 @@ def make_kuka_lwr(
     start_spread]^7`` and tracks a target ``r*`` at its own speed
     ``gain ~ U[gain_range]``::
 
-        b = gain (r* - r(q)),
+        b = gain (r* - r),
         u = J^+ b + (I - J^+ J) pi(q),   pi(q) = -alpha grad sum_i |q_i|^p,
         q <- q + u dt.
 
     Position targets are drawn from ``x_range``, ``y_range``, ``z_range`` (m,
-    base frame); orientation targets ``theta* = theta(posture) + U[orientation_range]``
-    with ``theta(posture) = 0`` (see :class:`KukaLWR` for the orientation
-    coordinates). Only the task space's own coordinates are used.
+    base frame); orientation targets are
+    ``theta* = theta(posture) + U[orientation_range]`` with
+    ``theta(posture) = 0``. Positions ``r`` are read from the posture; each
+    orientation coordinate starts at ``theta(start posture)`` and then
+    integrates the angular velocity about its base axis (see
+    :class:`KukaLWR`). Only the task space's own coordinates are used.
 
     Parameters
     ----------
