@@ -278,14 +278,14 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.random_state = random_state
         self.verbose = verbose
 
-    def fit(self, X, Y, groups=None):
+    def fit(self, X, y, groups=None):
         """Fit one nullspace-component model per group.
 
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
             States.
-        Y : array-like of shape (n_samples, d) or (n_samples,)
+        y : array-like of shape (n_samples, d) or (n_samples,)
             Observed actions ``u``.
         groups : array-like of shape (n_samples,), default=None
             Task-space label of each sample; ``None`` means one group.
@@ -296,7 +296,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             The fitted estimator.
         """
         self._validate_params()
-        X, Y = validate_data(self, X, Y, multi_output=True, y_numeric=True)
+        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
         X = np.asarray(X, dtype=np.float64)
         U, self._y_1d = as_2d_targets(Y)
         groups = check_groups(groups, len(X))
@@ -478,7 +478,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         check_known_groups(groups, self.groups_)
         return groups
 
-    def score(self, X, Y, groups=None, sample_weight=None):
+    def score(self, X, y, groups=None, sample_weight=None):
         """One minus the normalised projection error E1; needs no ground truth.
 
         ``1 - sum_n w_n ||P~_n u_n - v_n||^2 / sum_n w_n ||u_n - mean(u)||^2`` with
@@ -489,7 +489,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         ----------
         X : array-like of shape (n_samples, n_features)
             States.
-        Y : array-like of shape (n_samples, d) or (n_samples,)
+        y : array-like of shape (n_samples, d) or (n_samples,)
             Observed actions.
         groups : array-like of shape (n_samples,), default=None
             Group labels (seen in fit).
@@ -500,7 +500,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         -------
         score : float
         """
-        U, _ = as_2d_targets(Y)
+        U, _ = as_2d_targets(y)
         V = self.predict(X, groups).reshape(U.shape)
         return 1.0 - projection_error(U, V, sample_weight=sample_weight)
 

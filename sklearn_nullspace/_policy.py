@@ -21,7 +21,7 @@ import numbers
 import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from sklearn_nullspace._basis import RBFFeatures
 from sklearn_nullspace._lm import Orthonormal, khatri_rao_gram, khatri_rao_rhs
@@ -128,14 +128,14 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         self.alpha = alpha
         self.random_state = random_state
 
-    def fit(self, X, Y, sample_weight=None):
+    def fit(self, X, y, sample_weight=None):
         """Fit the policy to nullspace-component samples.
 
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
             States.
-        Y : array-like of shape (n_samples, d) or (n_samples,)
+        y : array-like of shape (n_samples, d) or (n_samples,)
             Nullspace components (step 1's predictions), or raw actions.
         sample_weight : array-like of shape (n_samples,), default=None
             Sample weights.
@@ -146,10 +146,12 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             The fitted estimator.
         """
         self._validate_params()
-        X, Y = validate_data(self, X, Y, multi_output=True, y_numeric=True)
+        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
         X = np.asarray(X, dtype=np.float64)
         V, self._y_1d = as_2d_targets(Y)
-        w = np.ones(len(X)) if sample_weight is None else np.asarray(sample_weight, float)
+        w = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
+        if not np.any(w > 0):
+            raise ValueError("sample_weight is zero for every sample: nothing to fit.")
         norms = np.linalg.norm(V, axis=1)
         rms = np.sqrt(np.mean(norms**2))
         if rms == 0:
@@ -204,7 +206,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
                 out += mix[:, m : m + 1] * (with_bias(X - center) @ self.local_coefs_[m].T)
         return out[:, 0] if self._y_1d else out
 
-    def score(self, X, Y, sample_weight=None):
+    def score(self, X, y, sample_weight=None):
         """One minus the normalised inconsistency; needs no ground truth.
 
         ``1 - sum_n w_n ||y_n - P_n pi(x_n)||^2 / sum_n w_n ||y_n - mean(y)||^2``
@@ -214,7 +216,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         ----------
         X : array-like of shape (n_samples, n_features)
             States.
-        Y : array-like of shape (n_samples, d) or (n_samples,)
+        y : array-like of shape (n_samples, d) or (n_samples,)
             Nullspace components or actions.
         sample_weight : array-like of shape (n_samples,), default=None
             Sample weights.
@@ -223,7 +225,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         -------
         score : float
         """
-        V, _ = as_2d_targets(Y)
+        V, _ = as_2d_targets(y)
         pi = self.predict(X).reshape(V.shape)
         return 1.0 - inconsistency_error(V, pi, sample_weight=sample_weight)
 

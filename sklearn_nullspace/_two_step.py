@@ -86,14 +86,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
     def _make_nullspace(self):
         return clone(self.nullspace) if self.nullspace is not None else NullspaceComponentRegressor()
 
-    def fit(self, X, Y, groups=None):
+    def fit(self, X, y, groups=None):
         """Fit step 1 per group, then step 2 on all step-1 predictions.
 
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
             States.
-        Y : array-like of shape (n_samples, d) or (n_samples,)
+        y : array-like of shape (n_samples, d) or (n_samples,)
             Observed actions.
         groups : array-like of shape (n_samples,), default=None
             Task-space label of each sample; ``None`` means one task space.
@@ -104,7 +104,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             The fitted estimator.
         """
         self._validate_params()
-        X, Y = validate_data(self, X, Y, multi_output=True, y_numeric=True)
+        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
         groups = check_groups(groups, len(X))
         self.nullspace_ = self._make_nullspace().fit(X, Y, groups=groups)
         self.groups_ = self.nullspace_.groups_
@@ -170,7 +170,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Y = np.asarray(Y, dtype=np.float64).reshape(ns.shape)
         return Y - ns, ns
 
-    def score(self, X, Y, groups=None, sample_weight=None):
+    def score(self, X, y, groups=None, sample_weight=None):
         """Consistency of the policy with held-out actions; needs no ground truth.
 
         For each row, ``v_n`` is the nullspace component estimated for its task
@@ -189,7 +189,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         ----------
         X : array-like of shape (n_samples, n_features)
             States.
-        Y : array-like of shape (n_samples, d) or (n_samples,)
+        y : array-like of shape (n_samples, d) or (n_samples,)
             Observed actions.
         groups : array-like of shape (n_samples,), default=None
             Task-space labels; labels not seen in fit are allowed. ``None``
@@ -203,7 +203,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         """
         check_is_fitted(self)
         X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
-        U, _ = as_2d_targets(Y)
+        U, _ = as_2d_targets(y)
         if groups is None and len(self.groups_) == 1:
             groups = np.full(len(X), self.groups_[0], dtype=self.groups_.dtype)
         groups = check_groups(groups, len(X))

@@ -1,0 +1,87 @@
+"""scikit-learn's common estimator checks over every public estimator.
+
+Constructor settings are small, fast and seeded. Every check that cannot
+apply is listed in ``EXPECTED_FAILED_CHECKS`` with the reason.
+"""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from sklearn.base import clone
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+import sklearn_nullspace
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    LinearFeatures,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+)
+
+
+def _rbf():
+    return RBFFeatures(n_centers=5, random_state=0)
+
+
+def _nullspace():
+    return NullspaceComponentRegressor(_rbf(), n_restarts=1, max_iter=50, random_state=0)
+
+
+ESTIMATORS = [
+    _rbf(),
+    LinearFeatures(),
+    _nullspace(),
+    ConstraintConsistentPolicy(_rbf()),
+    TwoStepNullspaceLearner(_nullspace(), ConstraintConsistentPolicy(_rbf())),
+]
+
+EXPECTED_FAILED_CHECKS = {
+    ConstraintConsistentPolicy: {
+        "check_sample_weight_equivalence_on_dense_data": (
+            "the RBF basis (k-means centres, mean-distance width) is fitted on "
+            "the states without weights, so repeating a row moves the centres; "
+            "KMeans itself fails this check. Also, the check's problem is "
+            "under-determined (15 samples, 30 features), and the minimum-norm "
+            "answer in weighted orthonormal coordinates depends on the weights. "
+            "The weighted CCL solve is tested on a well-posed problem in "
+            "test_ccl_sample_weight_equivalence."
+        ),
+    },
+}
+
+
+def _expected_failed_checks(estimator):
+    return EXPECTED_FAILED_CHECKS.get(type(estimator), {})
+
+
+def test_every_public_estimator_is_checked():
+    # A new public estimator must be added to ESTIMATORS.
+    public = {
+        getattr(sklearn_nullspace, name)
+        for name in sklearn_nullspace.__all__
+        if isinstance(getattr(sklearn_nullspace, name), type)
+    }
+    assert public == {type(est) for est in ESTIMATORS}
+
+
+@parametrize_with_checks(ESTIMATORS, expected_failed_checks=_expected_failed_checks)
+def test_sklearn_compatible(estimator, check):
+    check(estimator)
+
+
+@pytest.mark.parametrize("model", ["parametric", "local_linear"])
+def test_ccl_sample_weight_equivalence(model):
+    # With a basis that does not depend on where the states lie, integer
+    # sample weights are the same as repeating rows (and 0 as removing them).
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-1, 1, size=(60, 3))
+    V = rng.normal(size=(60, 3))
+    sw = rng.randint(0, 4, size=60)
+    est = ConstraintConsistentPolicy(LinearFeatures(), model=model, sigma2=0.5)
+    weighted = clone(est).fit(X, V, sample_weight=sw)
+    repeated = clone(est).fit(X.repeat(sw, axis=0), V.repeat(sw, axis=0))
+    assert_allclose(weighted.predict(X), repeated.predict(X), rtol=1e-7, atol=1e-9)
+    # and the weights do matter
+    unweighted = clone(est).fit(X, V)
+    assert not np.allclose(weighted.predict(X), unweighted.predict(X))
