@@ -35,6 +35,11 @@ from scipy.linalg.blas import dsyrk
 CHUNK_SIZE = 4096
 
 
+def khatri_rao_rows(G, F):
+    """Rows ``kron(g_n, f_n)`` of shape (n_samples, d * m)."""
+    return (G[:, :, None] * F[:, None, :]).reshape(len(G), -1)
+
+
 def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE):
     """Return ``sum_n w_n kron(g_n g_n^T, f_n f_n^T)`` without a loop over samples.
 
@@ -62,7 +67,7 @@ def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE):
         g = G[start:stop]
         if weights is not None:
             g = g * np.sqrt(weights[start:stop])[:, None]
-        rows = (g[:, :, None] * F[start:stop, None, :]).reshape(stop - start, d * m)
+        rows = khatri_rao_rows(g, F[start:stop])
         # rows.T is Fortran-ordered: syrk reads it without a copy and updates
         # the upper triangle in place (half the flops of rows.T @ rows).
         gram = dsyrk(1.0, rows.T, beta=1.0, c=gram, trans=0, lower=0, overwrite_c=1)

@@ -52,6 +52,7 @@ from sklearn_nullspace._validation import (
     as_2d_targets,
     check_groups,
     check_known_groups,
+    check_targets,
 )
 
 __all__ = ["NullspaceComponentRegressor"]
@@ -63,6 +64,10 @@ _ZERO_RESIDUAL = 1e-10
 _MIN_EFFECTIVE_SAMPLES = 2.0
 # Samples lighter than this in a receptive field are left out of its fit.
 _MIN_WEIGHT = 1e-6
+# Relative singular-value cut-off of the orthonormalised features: directions
+# the training states barely excite would need huge weights and extrapolate
+# wildly between samples.
+_RCOND = 1e-10
 
 
 def local_nullspace_targets(X, U, rank, n_neighbors=10):
@@ -316,11 +321,11 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 features = basis.fit_transform(Xg)
                 if features.shape[0] < features.shape[1]:
                     raise ValueError(
-                        f"group {label!r} has {len(Xg)} sample(s), fewer than the "
+                        f"group {_label(label)!r} has {len(Xg)} sample(s), fewer than the "
                         f"{features.shape[1]} basis functions of its model."
                     )
                 locals_[label] = basis
-                problems.append((_Subproblem(features, Ug, None, self.alpha, 1e-10), targets))
+                problems.append((_Subproblem(features, Ug, None, self.alpha, _RCOND), targets))
                 owners.append((label, 0))
             else:
                 centers = place_centers(Xg, self.sigma2)
@@ -333,7 +338,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                         locals_[label][1][m] = True
                         continue
                     feats = with_bias(Xg[keep] - centers[m])
-                    sub = _Subproblem(feats, Ug[keep], weights[keep, m], self.alpha, 1e-10)
+                    sub = _Subproblem(feats, Ug[keep], weights[keep, m], self.alpha, _RCOND)
                     problems.append((sub, [T[keep] for T in targets]))
                     owners.append((label, m))
 
@@ -381,7 +386,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             if runs[order[0]].e1 <= _ZERO_RESIDUAL * subs[i].scale:
                 keep = order[:1]
             else:
-                keep = order[: int(np.ceil(len(runs) / 2))]
+                keep = order[: max(2, int(np.ceil(len(runs) / 4)))]
             todo += [(i, j) for j in keep if not runs[j].converged]
         remaining = self.max_iter - screen_iter
         if remaining > 0 and todo:
@@ -417,7 +422,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             centers, skipped = locals_[label]
             if skipped.all():
                 raise ValueError(
-                    f"group {label!r}: every local model has too little data "
+                    f"group {_label(label)!r}: every local model has too little data "
                     f"(sigma2={self.sigma2}); use a larger sigma2 or more samples."
                 )
             used = np.flatnonzero(~skipped)
@@ -483,7 +488,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
 
         ``1 - sum_n w_n ||P~_n u_n - v_n||^2 / sum_n w_n ||u_n - mean(u)||^2`` with
         ``v_n`` the prediction for row n's group. 1 is a perfect fit; a model
-        that predicts ``v = 0`` scores about 0.
+        that predicts ``v = 0`` also scores 1 (the degenerate solution of E1),
+        so use it to compare fits, not to detect collapse.
 
         Parameters
         ----------
@@ -500,8 +506,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         -------
         score : float
         """
-        U, _ = as_2d_targets(y)
-        V = self.predict(X, groups).reshape(U.shape)
+        V = self.predict(X, groups)
+        V = V.reshape(len(V), -1)
+        U = check_targets(y, *V.shape)
         return 1.0 - projection_error(U, V, sample_weight=sample_weight)
 
     def __sklearn_tags__(self):
@@ -514,14 +521,19 @@ def _check_group_data(label, Xg, Ug, model):
     min_samples = 2 if model == "parametric" else Xg.shape[1] + 2
     if len(Xg) < min_samples:
         raise ValueError(
-            f"group {label!r} has {len(Xg)} sample(s); the {model} model needs "
+            f"group {_label(label)!r} has {len(Xg)} sample(s); the {model} model needs "
             f"at least {min_samples}."
         )
     if not np.any(Ug):
         raise ValueError(
-            f"all actions of group {label!r} are zero: there is no motion to learn "
+            f"all actions of group {_label(label)!r} are zero: there is no motion to learn "
             "a nullspace component from."
         )
+
+
+def _label(label):
+    """A group label as a plain Python value, for messages."""
+    return label.item() if isinstance(label, np.generic) else label
 
 
 def _seed_basis(basis, seed):

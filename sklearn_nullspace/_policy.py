@@ -24,9 +24,9 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from sklearn_nullspace._basis import RBFFeatures
-from sklearn_nullspace._lm import Orthonormal, khatri_rao_gram, khatri_rao_rhs
+from sklearn_nullspace._lm import CHUNK_SIZE, khatri_rao_rows
 from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
-from sklearn_nullspace._validation import as_2d_targets
+from sklearn_nullspace._validation import as_2d_targets, check_targets
 from sklearn_nullspace.metrics import inconsistency_error
 
 __all__ = ["ConstraintConsistentPolicy"]
@@ -36,26 +36,37 @@ _ZERO_NORM = 1e-10
 _MIN_WEIGHT = 1e-6
 
 
-def consistent_least_squares(features, V, weights=None, alpha=0.0, rcond=1e-10):
+def consistent_least_squares(features, V, weights=None, alpha=0.0, rcond=1e-12,
+                             chunk_size=CHUNK_SIZE):
     """Closed-form CCL weights ``W`` (d, m) for features (n, m) and targets V (n, d).
 
-    Minimises ``sum_n w_n (||v_n|| - v_hat_n . W f_n)^2 + alpha ||W||^2``. The
-    features are orthonormalised first and the normal equations solved by an
-    eigen-decomposition with relative cut-off ``rcond``, so directions the data
-    cannot identify (e.g. the part of the policy every constraint hides) get
-    the minimum-norm answer instead of noise.
+    Minimises ``sum_n w_n (||v_n|| - v_hat_n . W f_n)^2 + alpha ||W||^2`` and
+    returns the minimum-norm ``W`` among the minimisers, as ``lstsq`` would.
+    Minimum norm *in the weights* matters: the part of the policy that every
+    constraint hides is unidentified, and small weights on normalised RBFs
+    mean a smooth policy there (orthonormalising the features first, as step 1
+    does, measured 1000x worse nUPE on the planar arm). The design rows
+    ``kron(v_hat_n, f_n)`` are reduced chunk by chunk to a triangular factor
+    (TSQR), so memory stays at ``chunk_size * d * m`` and the conditioning is
+    not squared as in the normal equations.
     """
+    n, d = V.shape
     norms = np.linalg.norm(V, axis=1)
-    basis = Orthonormal(features, weights, rcond=rcond)
     directions = V / np.where(norms > 0, norms, 1.0)[:, None]
-    H = khatri_rao_gram(directions, basis.Q, weights)
-    rhs = khatri_rao_rhs(directions, basis.Q, norms, weights).ravel()
+    sw = np.ones(n) if weights is None else np.sqrt(weights)
+    R = np.zeros((0, d * features.shape[1]))
+    z = np.zeros(0)
+    for start in range(0, n, chunk_size):
+        stop = min(start + chunk_size, n)
+        rows = khatri_rao_rows(directions[start:stop] * sw[start:stop, None],
+                               features[start:stop])
+        Q, R = np.linalg.qr(np.vstack([R, rows]))
+        z = Q.T @ np.concatenate([z, norms[start:stop] * sw[start:stop]])
     if alpha > 0:
-        H[np.diag_indices_from(H)] += np.tile(alpha / basis.svals**2, V.shape[1])
-    evals, evecs = np.linalg.eigh(H)
-    keep = evals > rcond * max(evals.max(), np.finfo(float).tiny)
-    coef = evecs[:, keep] @ ((evecs[:, keep].T @ rhs) / evals[keep])
-    return basis.to_weights(coef.reshape(V.shape[1], basis.rank))
+        Q, R = np.linalg.qr(np.vstack([R, np.sqrt(alpha) * np.eye(R.shape[1])]))
+        z = Q.T @ np.concatenate([z, np.zeros(R.shape[1])])
+    coef = np.linalg.lstsq(R, z, rcond=rcond)[0]
+    return coef.reshape(d, features.shape[1])
 
 
 class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -75,8 +86,11 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         weighted linear models with receptive-field variance ``sigma2``.
     sigma2 : float, default=0.25
         Receptive-field variance of the local linear models.
-    alpha : float, default=0.0
-        Ridge penalty on the weights.
+    alpha : float, default=1e-6
+        Ridge penalty ``alpha * ||W||^2`` on the weights. Step 1's estimates are
+        never exact, and without a penalty the poorly identified directions
+        amplify their errors (planar arm, 100 RBFs: nUPE 15 at ``alpha=0``,
+        0.3 at ``1e-6``, 0.1-0.3 at ``1e-4``); tune it with ``GridSearchCV``.
     random_state : int, RandomState instance or None, default=None
         Seeds the default basis's k-means.
 
@@ -120,7 +134,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
     }
 
     def __init__(
-        self, basis=None, *, model="parametric", sigma2=0.25, alpha=0.0, random_state=None
+        self, basis=None, *, model="parametric", sigma2=0.25, alpha=1e-6, random_state=None
     ):
         self.basis = basis
         self.model = model
@@ -225,8 +239,9 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         -------
         score : float
         """
-        V, _ = as_2d_targets(y)
-        pi = self.predict(X).reshape(V.shape)
+        pi = self.predict(X)
+        pi = pi.reshape(len(pi), -1)
+        V = check_targets(y, *pi.shape)
         return 1.0 - inconsistency_error(V, pi, sample_weight=sample_weight)
 
     def __sklearn_tags__(self):

@@ -1,0 +1,130 @@
+"""Command line: ``python -m sklearn_nullspace demo``.
+
+``demo`` generates demonstrations under several task constraints on two of the
+built-in plants (the paper's 2-D toy system and the planar 3-link arm), fits
+the two-step learner and the direct baseline (plain regression of ``u``,
+paper eq. 4) on 90 % of the samples, and prints their errors on the held-out
+10 % side by side.
+"""
+
+import argparse
+import sys
+import time
+
+import numpy as np
+from sklearn.linear_model import Ridge
+from sklearn.model_selection import train_test_split
+from sklearn.pipeline import make_pipeline
+
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+)
+from sklearn_nullspace.datasets import make_planar_arm, make_toy
+from sklearn_nullspace.metrics import (
+    constrained_policy_error,
+    nullspace_error,
+    unconstrained_policy_error,
+)
+
+
+def _demo_problems(seed):
+    """(name, dataset, step-1 basis, step-2 basis) for each demo plant."""
+    toy = make_toy(policy="linear", random_state=seed)
+    arm = make_planar_arm(random_state=seed)
+    return [
+        ("toy, linear policy, 2 constraints", toy, RBFFeatures(36, centers="grid"),
+         RBFFeatures(36, centers="grid")),
+        ("planar 3-link arm, 3 task spaces", arm, RBFFeatures(36), RBFFeatures(100)),
+    ]
+
+
+def evaluate_methods(data, step1_basis, step2_basis, *, seed=0, n_jobs=None):
+    """Fit the two-step learner and the direct baseline; return rows of errors.
+
+    Parameters
+    ----------
+    data : Bunch
+        A dataset from :mod:`sklearn_nullspace.datasets`.
+    step1_basis, step2_basis : transformer
+        Feature maps of step 1 (per group) and of the policy.
+    seed : int, default=0
+        Seeds the split and the estimators.
+    n_jobs : int or None, default=None
+        Parallel jobs for step 1.
+
+    Returns
+    -------
+    rows : list of dict
+        One row per method with keys ``method``, ``E_ns``, ``nUPE``, ``nCPE``
+        and ``fit_seconds``; errors on the held-out 10 %.
+    """
+    idx_train, idx_test = train_test_split(
+        np.arange(len(data.X)), test_size=0.1, random_state=seed
+    )
+    X, U, groups = data.X, data.U, data.groups
+    learner = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(step1_basis, n_jobs=n_jobs, random_state=seed),
+        ConstraintConsistentPolicy(step2_basis, random_state=seed),
+    )
+    direct = make_pipeline(RBFFeatures(step2_basis.n_centers, centers=step2_basis.centers,
+                                       random_state=seed), Ridge(alpha=1e-8))
+    rows = []
+    for name, model in [("two-step (ours)", learner), ("direct (eq. 4)", direct)]:
+        start = time.perf_counter()
+        if model is learner:
+            model.fit(X[idx_train], U[idx_train], groups[idx_train])
+            ns = model.predict_nullspace(X[idx_test], groups[idx_test])
+        else:
+            model.fit(X[idx_train], U[idx_train])
+            ns = model.predict(X[idx_test])
+        seconds = time.perf_counter() - start
+        pi = model.predict(X[idx_test])
+        test = idx_test
+        rows.append({
+            "method": name,
+            "E_ns": nullspace_error(data.ns[test], ns),
+            "nUPE": unconstrained_policy_error(data.pi[test], pi),
+            "nCPE": constrained_policy_error(data.pi[test], pi, data.N[test]),
+            "fit_seconds": seconds,
+        })
+    return rows
+
+
+def demo(seed=0, n_jobs=None, out=sys.stdout):
+    """Run the demo and print a markdown table of held-out errors."""
+    print("Held-out errors (10 % of samples), normalised; lower is better.\n", file=out)
+    print("| plant | method | E_ns | nUPE | nCPE | fit time |", file=out)
+    print("|---|---|---|---|---|---|", file=out)
+    for name, data, b1, b2 in _demo_problems(seed):
+        for row in evaluate_methods(data, b1, b2, seed=seed, n_jobs=n_jobs):
+            print(
+                f"| {name} | {row['method']} | {row['E_ns']:.2e} | {row['nUPE']:.2e} "
+                f"| {row['nCPE']:.2e} | {row['fit_seconds']:.2f} s |",
+                file=out,
+            )
+    print(
+        "\nE_ns: nullspace-component error (step 1; for direct, its prediction of u);"
+        "\nnUPE / nCPE: policy error unconstrained / under the data's constraints.",
+        file=out,
+    )
+
+
+def main(argv=None):
+    """Entry point of ``python -m sklearn_nullspace`` and ``sklearn-nullspace``."""
+    parser = argparse.ArgumentParser(prog="python -m sklearn_nullspace", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_demo = sub.add_parser("demo", help="fit two-step and direct on built-in data")
+    p_demo.add_argument("--seed", type=int, default=0)
+    p_demo.add_argument("--n-jobs", type=int, default=None)
+    args = parser.parse_args(argv)
+    if args.command == "demo":
+        demo(seed=args.seed, n_jobs=args.n_jobs)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
