@@ -1,0 +1,34 @@
+import numpy as np
+import pytest
+
+
+def make_attractor_demos(seed=0, n_traj=20, n_steps=30, angles=(0.3, 1.4)):
+    """Linear attractor pi = -0.1 x in R^2 under 1-D constraints, moving targets.
+
+    Generated here, independently of sklearn_nullspace.datasets, so the
+    estimator tests do not trust the package's own generators.
+    """
+    rng = np.random.default_rng(seed)
+    X, U, NS, PI, N_all, groups = [], [], [], [], [], []
+    for k, angle in enumerate(angles):
+        a = np.array([np.cos(angle), np.sin(angle)])
+        N = np.eye(2) - np.outer(a, a)
+        x = rng.uniform(-2, 2, (n_traj, 2))
+        target = rng.uniform(-2, 2, n_traj)
+        for _ in range(n_steps):
+            pi = -0.1 * x
+            ns = pi @ N.T
+            u = 0.1 * (target - x @ a)[:, None] * a + ns
+            X.append(x.copy()), U.append(u), NS.append(ns), PI.append(pi)
+            N_all.append(np.broadcast_to(N, (n_traj, 2, 2)))
+            groups.append(np.full(n_traj, k))
+            x = x + u
+    return {
+        name: np.concatenate(v)
+        for name, v in zip(["X", "U", "ns", "pi", "N", "groups"], [X, U, NS, PI, N_all, groups])
+    }
+
+
+@pytest.fixture(scope="session")
+def attractor_demos():
+    return make_attractor_demos()

@@ -1,0 +1,109 @@
+"""The step-1 Levenberg-Marquardt core against finite differences and closed forms."""
+
+import numpy as np
+import pytest
+
+from sklearn_nullspace._lm import (
+    Orthonormal,
+    e1_residuals,
+    e1_value,
+    khatri_rao_gram,
+    khatri_rao_rhs,
+    khatri_rao_rows,
+    levenberg_marquardt_e1,
+)
+
+
+@pytest.mark.parametrize("eps2", [0.0, 1e-3])
+def test_residual_gradient_matches_finite_differences(eps2):
+    rng = np.random.default_rng(0)
+    V, U = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    _, G = e1_residuals(V, U, eps2)
+    h = 1e-6
+    for j in range(3):
+        step = np.zeros(3)
+        step[j] = h
+        fd = (e1_residuals(V + step, U, eps2)[0] - e1_residuals(V - step, U, eps2)[0]) / (2 * h)
+        np.testing.assert_allclose(G[:, j], fd, rtol=1e-6, atol=1e-8)
+
+
+def test_residual_is_projection_error():
+    # r = v_hat . u - ||v||, and ||P~u - v|| = |r| (DESIGN 2.1).
+    rng = np.random.default_rng(1)
+    V, U = rng.normal(size=(20, 4)), rng.normal(size=(20, 4))
+    r, _ = e1_residuals(V, U, 0.0)
+    vhat = V / np.linalg.norm(V, axis=1, keepdims=True)
+    np.testing.assert_allclose(r, (vhat * U).sum(1) - np.linalg.norm(V, axis=1))
+    P_u = (vhat * U).sum(1)[:, None] * vhat
+    np.testing.assert_allclose(np.abs(r), np.linalg.norm(P_u - V, axis=1))
+    np.testing.assert_allclose(e1_value(V, U, 0.0), (r**2).sum())
+
+
+def test_jacobian_rows_match_finite_differences_in_weights():
+    rng = np.random.default_rng(2)
+    F, U = rng.normal(size=(30, 5)), rng.normal(size=(30, 2))
+    W = rng.normal(size=(2, 5))
+    r0, G = e1_residuals(F @ W.T, U, 0.0)
+    J = khatri_rao_rows(G, F)
+    h = 1e-6
+    for k in range(W.size):
+        dW = np.zeros(W.size)
+        dW[k] = h
+        dW = dW.reshape(W.shape)
+        fd = (e1_residuals(F @ (W + dW).T, U, 0.0)[0] - e1_residuals(F @ (W - dW).T, U, 0.0)[0]) / (2 * h)
+        np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("chunk_size", [7, 4096])
+def test_gram_and_rhs_match_explicit_jacobian(chunk_size):
+    rng = np.random.default_rng(3)
+    G, F = rng.normal(size=(40, 3)), rng.normal(size=(40, 6))
+    w, r = rng.uniform(0.1, 2, 40), rng.normal(size=40)
+    J = np.stack([np.kron(g, f) for g, f in zip(G, F)])
+    np.testing.assert_allclose(khatri_rao_gram(G, F, w, chunk_size=chunk_size), J.T @ (w[:, None] * J), atol=1e-12)
+    np.testing.assert_allclose(khatri_rao_rhs(G, F, r, w).ravel(), J.T @ (w * r), atol=1e-12)
+
+
+def test_orthonormal_round_trip_and_cut_off():
+    rng = np.random.default_rng(4)
+    base = rng.normal(size=(100, 4))
+    F = np.column_stack([base, base[:, 0] + 1e-14 * rng.normal(size=100)])  # rank 4
+    ortho = Orthonormal(F, rcond=1e-10)
+    assert ortho.rank == 4
+    np.testing.assert_allclose(ortho.Q.T @ ortho.Q, np.eye(4), atol=1e-10)
+    C = rng.normal(size=(2, 4))
+    W = ortho.to_weights(C)
+    np.testing.assert_allclose(F @ W.T, ortho.Q @ C.T, atol=1e-9)
+    np.testing.assert_allclose(ortho.from_weights(W), C, atol=1e-9)
+
+
+def test_lm_reaches_zero_residual_solution_from_nearby():
+    # v = ns is a zero of E1 when u = ns + (something orthogonal to ns).
+    rng = np.random.default_rng(5)
+    F = Orthonormal(rng.normal(size=(200, 4))).Q
+    C_true = rng.normal(size=(2, 4))
+    ns = F @ C_true.T
+    perp = np.column_stack([-ns[:, 1], ns[:, 0]]) * rng.uniform(-2, 2, (200, 1))
+    U = ns + perp
+    res = levenberg_marquardt_e1(F, U, C_true + 0.05 * rng.normal(size=C_true.shape), max_iter=100)
+    assert res.converged
+    assert res.e1 < 1e-20
+    np.testing.assert_allclose(res.coef, C_true, atol=1e-8)
+
+
+def test_lm_is_scale_equivariant():
+    rng = np.random.default_rng(6)
+    F = Orthonormal(rng.normal(size=(100, 3))).Q
+    U = rng.normal(size=(100, 2))
+    C0 = (F.T @ U).T
+    a = levenberg_marquardt_e1(F, U, C0, max_iter=50)
+    b = levenberg_marquardt_e1(F, 10.0 * U, 10.0 * C0, max_iter=50)
+    np.testing.assert_allclose(b.coef, 10.0 * a.coef, rtol=1e-6, atol=1e-9)
+
+
+def test_lm_reports_iteration_limit():
+    rng = np.random.default_rng(7)
+    F = Orthonormal(rng.normal(size=(100, 3))).Q
+    U = rng.normal(size=(100, 2))
+    res = levenberg_marquardt_e1(F, U, (F.T @ U).T, max_iter=2, tol=0.0)
+    assert not res.converged and res.n_iter == 2

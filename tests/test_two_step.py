@@ -1,0 +1,117 @@
+"""The two-step method recovers the nullspace component and the policy."""
+
+import numpy as np
+import pytest
+from sklearn.linear_model import Ridge
+from sklearn.pipeline import make_pipeline
+
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    LinearFeatures,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+)
+from sklearn_nullspace.metrics import (
+    constrained_policy_error,
+    nullspace_error,
+    unconstrained_policy_error,
+)
+
+
+def _learner(**kwargs):
+    return TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(RBFFeatures(16, centers="grid"), random_state=0, **kwargs),
+        ConstraintConsistentPolicy(RBFFeatures(16, centers="grid")),
+    )
+
+
+def test_two_step_beats_direct_by_ten(attractor_demos):
+    d = attractor_demos
+    est = _learner().fit(d["X"], d["U"], d["groups"])
+    ns = est.predict_nullspace(d["X"], d["groups"])
+    e_ns = nullspace_error(d["ns"], ns)
+    upe = unconstrained_policy_error(d["pi"], est.predict(d["X"]))
+    direct = make_pipeline(RBFFeatures(16, centers="grid"), Ridge(alpha=1e-8)).fit(d["X"], d["U"])
+    direct_ns = nullspace_error(d["ns"], direct.predict(d["X"]))
+    direct_upe = unconstrained_policy_error(d["pi"], direct.predict(d["X"]))
+    assert e_ns < 1e-3
+    assert upe < 1e-2
+    assert direct_ns > 10 * e_ns and direct_upe > 10 * upe
+
+
+def test_decompose_splits_into_orthogonal_parts(attractor_demos):
+    d = attractor_demos
+    est = _learner().fit(d["X"], d["U"], d["groups"])
+    ts, ns = est.decompose(d["X"], d["U"], d["groups"])
+    np.testing.assert_allclose(ts + ns, d["U"])
+    assert np.abs((ts * ns).sum(1)).max() < 1e-4 * (d["U"] ** 2).sum(1).max()
+
+
+def test_linear_features_recover_linear_policy_exactly(attractor_demos):
+    d = attractor_demos
+    est = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(LinearFeatures(), random_state=0),
+        ConstraintConsistentPolicy(LinearFeatures(), alpha=0.0),
+    ).fit(d["X"], d["U"], d["groups"])
+    np.testing.assert_allclose(est.predict(d["X"]), d["pi"], atol=1e-8)
+    assert constrained_policy_error(d["pi"], est.predict(d["X"]), d["N"]) < 1e-14
+
+
+def test_score_is_one_for_the_truth_and_ranks_worse_policies_lower(attractor_demos):
+    d = attractor_demos
+    est = _learner().fit(d["X"], d["U"], d["groups"])
+    good = est.score(d["X"], d["U"], d["groups"])
+    assert good > 0.999
+    # Corrupt the policy: the ground-truth-free score must drop.
+    est.policy_.coef_ = est.policy_.coef_ * 0.5
+    assert est.score(d["X"], d["U"], d["groups"]) < good - 1e-3
+
+
+def test_score_on_unseen_task_space_refits_step_one(attractor_demos):
+    d = attractor_demos
+    train = d["groups"] == 0
+    est = _learner().fit(d["X"][train], d["U"][train], d["groups"][train])
+    unseen = np.full((~train).sum(), 7)
+    score = est.score(d["X"][~train], d["U"][~train], unseen)
+    assert np.isfinite(score) and score <= 1.0
+
+
+def test_resting_rows_give_no_nan(attractor_demos):
+    d = attractor_demos
+    U = d["U"].copy()
+    U[::25] = 0.0  # a resting robot
+    est = _learner(n_restarts=2).fit(d["X"], U, d["groups"])
+    for out in (est.predict(d["X"]), est.predict_nullspace(d["X"], d["groups"])):
+        assert np.isfinite(out).all()
+    assert np.isfinite(est.score(d["X"], U, d["groups"]))
+
+
+def test_local_linear_models(attractor_demos):
+    d = attractor_demos
+    est = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(model="local_linear", sigma2=1.0, n_restarts=0, random_state=0),
+        ConstraintConsistentPolicy(model="local_linear", sigma2=1.0),
+    ).fit(d["X"], d["U"], d["groups"])
+    nsr = est.nullspace_
+    assert (nsr.n_local_models_ > 1).all()
+    # A linear policy under constant constraints: local linear models are exact.
+    assert nullspace_error(d["ns"], est.predict_nullspace(d["X"], d["groups"])) < 1e-3
+    assert unconstrained_policy_error(d["pi"], est.predict(d["X"])) < 1e-2
+
+
+def test_same_seed_same_result_any_n_jobs(attractor_demos):
+    d = attractor_demos
+    a = _learner(n_jobs=1).fit(d["X"], d["U"], d["groups"]).predict(d["X"])
+    b = _learner(n_jobs=2).fit(d["X"], d["U"], d["groups"]).predict(d["X"])
+    np.testing.assert_array_equal(a, b)
+
+
+def test_convergence_warning_on_iteration_limit(attractor_demos):
+    from sklearn.exceptions import ConvergenceWarning
+
+    d = attractor_demos
+    with pytest.warns(ConvergenceWarning, match="iteration limit"):
+        NullspaceComponentRegressor(
+            RBFFeatures(16, centers="grid"), max_iter=2, tol=0.0, n_restarts=0, random_state=0
+        ).fit(d["X"], d["U"], d["groups"])
