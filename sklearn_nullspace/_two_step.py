@@ -7,7 +7,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
 from sklearn_nullspace._policy import ConstraintConsistentPolicy
-from sklearn_nullspace._validation import as_2d_targets, check_groups
+from sklearn_nullspace._validation import check_groups, check_targets
 from sklearn_nullspace.metrics import total_variance
 
 __all__ = ["TwoStepNullspaceLearner"]
@@ -167,8 +167,8 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             The estimated ``N pi``.
         """
         ns = self.predict_nullspace(X, groups)
-        Y = np.asarray(Y, dtype=np.float64).reshape(ns.shape)
-        return Y - ns, ns
+        Y = check_targets(Y, len(ns), ns.reshape(len(ns), -1).shape[1], name="Y")
+        return Y.reshape(ns.shape) - ns, ns
 
     def score(self, X, y, groups=None, sample_weight=None):
         """Consistency of the policy with held-out actions; needs no ground truth.
@@ -203,7 +203,8 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         """
         check_is_fitted(self)
         X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
-        U, _ = as_2d_targets(y)
+        pi = np.asarray(self.policy_.predict(X)).reshape(len(X), -1)
+        U = check_targets(y, *pi.shape)
         if groups is None and len(self.groups_) == 1:
             groups = np.full(len(X), self.groups_[0], dtype=self.groups_.dtype)
         groups = check_groups(groups, len(X))
@@ -213,9 +214,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             if label in self.groups_:
                 pred = self.nullspace_.predict(X[mask], groups=groups[mask])
             else:
-                pred = self._make_nullspace().fit(X[mask], U[mask]).predict(X[mask])
+                step1 = self._make_nullspace().fit(X[mask], U[mask], groups=groups[mask])
+                pred = step1.predict(X[mask], groups=groups[mask])
             V[mask] = np.asarray(pred).reshape(-1, U.shape[1])
-        pi = np.asarray(self.policy_.predict(X)).reshape(U.shape)
         norms = np.linalg.norm(V, axis=1)
         directions = V / np.where(norms > 0, norms, 1.0)[:, None]
         sq = np.einsum("ij,ij->i", directions, U - pi) ** 2

@@ -31,6 +31,25 @@ def check_known_groups(groups, known):
         )
 
 
+def check_targets(y, n_samples, n_outputs, *, name="y"):
+    """Return ``y`` as a finite float64 array of shape (n_samples, n_outputs).
+
+    ``n_outputs`` is the output dimension of the fitted model; a 1-D ``y`` is
+    one output. Every mismatch raises a ValueError that names it.
+    """
+    y = check_array(y, ensure_2d=False, dtype=np.float64, input_name=name)
+    if y.ndim == 1:
+        y = y[:, None]
+    if len(y) != n_samples:
+        raise ValueError(f"{name} has {len(y)} rows but X has {n_samples} samples.")
+    if y.shape[1] != n_outputs:
+        raise ValueError(
+            f"{name} has {y.shape[1]} output(s) but the model was fitted on "
+            f"{n_outputs}."
+        )
+    return y
+
+
 def as_2d_targets(Y):
     """Return ``(Y2d, was_1d)`` so 1-D targets are handled as one output."""
     Y = np.asarray(Y, dtype=np.float64)
