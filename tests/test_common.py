@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from sklearn.base import clone
-from sklearn.utils.estimator_checks import parametrize_with_checks
+from sklearn.utils.estimator_checks import (
+    check_sample_weight_equivalence_on_dense_data,
+    parametrize_with_checks,
+)
 
 import sklearn_nullspace
 from sklearn_nullspace import (
@@ -41,11 +44,8 @@ EXPECTED_FAILED_CHECKS = {
         "check_sample_weight_equivalence_on_dense_data": (
             "the RBF basis (k-means centres, mean-distance width) is fitted on "
             "the states without weights, so repeating a row moves the centres; "
-            "KMeans itself fails this check. Also, the check's problem is "
-            "under-determined (15 samples, 30 features), and the minimum-norm "
-            "answer in weighted orthonormal coordinates depends on the weights. "
-            "The weighted CCL solve is tested on a well-posed problem in "
-            "test_ccl_sample_weight_equivalence."
+            "KMeans itself fails this check. The weighted CCL solve passes it "
+            "with LinearFeatures: test_ccl_sample_weight_equivalence_check."
         ),
     },
 }
@@ -85,3 +85,11 @@ def test_ccl_sample_weight_equivalence(model):
     # and the weights do matter
     unweighted = clone(est).fit(X, V)
     assert not np.allclose(weighted.predict(X), unweighted.predict(X))
+
+
+@pytest.mark.parametrize("model", ["parametric", "local_linear"])
+def test_ccl_sample_weight_equivalence_check(model):
+    # sklearn's own check (15 samples, 30 features: under-determined, so the
+    # minimum-norm answer must not depend on the weights either).
+    est = ConstraintConsistentPolicy(LinearFeatures(), model=model, sigma2=100.0)
+    check_sample_weight_equivalence_on_dense_data(type(est).__name__, est)
