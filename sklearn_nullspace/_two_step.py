@@ -207,11 +207,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         U = check_targets(y, *pi.shape)
         if groups is None and len(self.groups_) == 1:
             groups = np.full(len(X), self.groups_[0], dtype=self.groups_.dtype)
+        # None with several seen task spaces: all rows are one new task space
+        # (not the seen task space that check_groups' label 0 would pick).
+        new_task_space = groups is None
         groups = check_groups(groups, len(X))
         V = np.zeros_like(U)
         for label in np.unique(groups):
             mask = groups == label
-            if label in self.groups_:
+            if label in self.groups_ and not new_task_space:
                 pred = self.nullspace_.predict(X[mask], groups=groups[mask])
             else:
                 step1 = self._make_nullspace().fit(X[mask], U[mask], groups=groups[mask])
