@@ -116,6 +116,40 @@ def e1_value(V, U, eps2, weights=None):
     return float(r2.sum() if weights is None else weights @ r2)
 
 
+def triangular_factor(A, y=None, *, chunk_size=CHUNK_SIZE):
+    """``R`` (and ``Q^T y``) of the QR factorisation of ``A``, chunk by chunk (TSQR).
+
+    Parameters
+    ----------
+    A : ndarray of shape (n_samples, p) or callable
+        The matrix, or ``A(start, stop)`` returning its rows ``start:stop``
+        (so the whole of ``A`` never needs to exist at once).
+    y : ndarray of shape (n_samples,), default=None
+        Right-hand side.
+    chunk_size : int, default=CHUNK_SIZE
+        Rows per block.
+
+    Returns
+    -------
+    R : ndarray of shape (min(n_samples, p), p)
+        Upper-triangular factor with ``R^T R = A^T A``.
+    z : ndarray of shape (min(n_samples, p),) or None
+        ``Q^T y``, so ``||A x - y||^2 = ||R x - z||^2 + const``.
+    """
+    rows_of = A if callable(A) else (lambda start, stop: A[start:stop])
+    n = len(y) if y is not None else (A.shape[0] if not callable(A) else None)
+    R, z = None, None
+    for start in range(0, n, chunk_size):
+        stop = min(start + chunk_size, n)
+        block = rows_of(start, stop)
+        stacked = block if R is None else np.vstack([R, block])
+        Q, R = np.linalg.qr(stacked)
+        if y is not None:
+            rhs = y[start:stop] if z is None else np.concatenate([z, y[start:stop]])
+            z = Q.T @ rhs
+    return R, z
+
+
 class Orthonormal:
     """Orthonormalised features ``Q`` with ``F = Q S V^T`` (thin SVD).
 
@@ -132,18 +166,17 @@ class Orthonormal:
         Relative singular-value cut-off.
     """
 
-    def __init__(self, F, weights=None, rcond=1e-10):
+    def __init__(self, F, weights=None, rcond=1e-10, chunk_size=CHUNK_SIZE):
         sw = None if weights is None else np.sqrt(weights)
         Fw = F if sw is None else F * sw[:, None]
-        # Eigen-decomposition of the m x m Gram matrix instead of the SVD of F:
-        # O(n m^2) with one BLAS call, and it would be accumulated in chunks.
-        gram = Fw.T @ Fw
-        evals, evecs = np.linalg.eigh(gram)
-        evals = np.clip(evals, 0.0, None)
-        svals = np.sqrt(evals)
-        keep = svals > rcond * max(svals.max(), np.finfo(float).tiny)
+        # SVD of the triangular factor of F, not eigh of F^T F: the latter
+        # squares the condition number and invents singular values below
+        # ~1e-8 s_max, i.e. keeps noise directions.
+        R, _ = triangular_factor(Fw, chunk_size=chunk_size)
+        _, svals, Vt = np.linalg.svd(R, full_matrices=False)
+        keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
         self.svals = svals[keep]
-        self.V = evecs[:, keep]
+        self.V = Vt[keep].T
         self.Q = (F @ self.V) / self.svals  # orthonormal in the weighted product
         self.rank = int(keep.sum())
 

@@ -18,13 +18,16 @@ minima. How we find the global one (measured in
 - all starts run a short screening phase, the best continue, and the one
   with the lowest training E1 is kept.
 
-Local-differences start. Two samples at nearby states differ in their
-actions mainly by ``A^+ (b_n - b_m)``, which lies in the task space (the row
-space of ``A``). The top principal directions of the action differences to
-the nearest neighbours therefore estimate the task space at each state;
-removing them from ``u`` estimates ``ns`` without knowing ``A``. The task
-space dimension is not known either, so every rank 1 ... d-1 gives one start
-and E1 decides.
+Local-differences start. Trajectories with different task commands that
+pass through the same region differ in their actions by ``A^+ (b_n - b_m)``,
+which lies in the task space (the row space of ``A``); what varies smoothly
+with the state (the nullspace component) does not. So the residuals of a
+local affine fit of the actions on the states span the task space, and
+removing their principal directions from ``u`` estimates ``ns`` without
+knowing ``A`` (:func:`local_nullspace_targets`). The task-space dimension is
+not known either: every rank 1 ... d-1 gives one start and E1 decides. Where
+only one trajectory passes, nothing is left to estimate from, and the start
+is poor; the direct start and the restarts cover that case.
 """
 
 import numbers
@@ -70,8 +73,16 @@ _MIN_WEIGHT = 1e-6
 _RCOND = 1e-10
 
 
-def local_nullspace_targets(X, U, rank, n_neighbors=10):
+def local_nullspace_targets(X, U, rank, n_neighbors=30):
     """Estimate ``ns`` by removing the local task-space directions from ``u``.
+
+    Around each state, an affine fit of the actions of its ``n_neighbors``
+    nearest neighbours on their states absorbs everything that varies smoothly
+    with the state -- the nullspace component, and the task command along a
+    single trajectory. What is left is the spread of the task commands of
+    different trajectories through the same region, ``A^+ (b_m - b_mean)``,
+    which lies in the task space. Its ``rank`` principal directions estimate
+    the task space; projecting them out of ``u`` estimates ``N u = ns``.
 
     Parameters
     ----------
@@ -81,22 +92,27 @@ def local_nullspace_targets(X, U, rank, n_neighbors=10):
         Actions.
     rank : int
         Assumed task-space dimension ``k`` (1 <= k < d).
-    n_neighbors : int, default=10
-        Neighbours whose action differences estimate the task space.
+    n_neighbors : int, default=30
+        Neighbourhood size (the sample itself included).
 
     Returns
     -------
     ns_estimate : ndarray of shape (n_samples, d)
     """
-    n_neighbors = min(n_neighbors, len(X) - 1)
-    if n_neighbors < 1:
+    n_neighbors = min(n_neighbors, len(X))
+    if n_neighbors <= X.shape[1] + 1:
         return U.copy()
-    nn = NearestNeighbors(n_neighbors=n_neighbors + 1).fit(X)
-    idx = nn.kneighbors(X, return_distance=False)[:, 1:]
-    diffs = U[idx] - U[:, None, :]
-    scatter = np.einsum("nki,nkj->nij", diffs, diffs)
-    _, vecs = np.linalg.eigh(scatter)
-    task = vecs[:, :, -rank:]  # largest variance: the task directions
+    idx = NearestNeighbors(n_neighbors=n_neighbors).fit(X).kneighbors(X, return_distance=False)
+    offsets = X[idx] - X[:, None, :]
+    design = np.concatenate([np.ones(offsets.shape[:2] + (1,)), offsets], axis=2)
+    gram = np.einsum("nki,nkj->nij", design, design)
+    # A tiny ridge keeps degenerate neighbourhoods (collinear states) solvable.
+    gram += 1e-10 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(design.shape[2])
+    local = U[idx]
+    coef = np.linalg.solve(gram, np.einsum("nki,nkj->nij", design, local))
+    residuals = local - np.einsum("nki,nij->nkj", design, coef)
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", residuals, residuals))
+    task = vecs[:, :, -rank:]  # largest spread: the task directions
     return U - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, U))
 
 

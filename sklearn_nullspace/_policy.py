@@ -24,7 +24,7 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from sklearn_nullspace._basis import RBFFeatures
-from sklearn_nullspace._lm import CHUNK_SIZE, khatri_rao_rows
+from sklearn_nullspace._lm import CHUNK_SIZE, khatri_rao_rows, triangular_factor
 from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
 from sklearn_nullspace._validation import as_2d_targets, check_targets
 from sklearn_nullspace.metrics import inconsistency_error
@@ -54,14 +54,13 @@ def consistent_least_squares(features, V, weights=None, alpha=0.0, rcond=1e-12,
     norms = np.linalg.norm(V, axis=1)
     directions = V / np.where(norms > 0, norms, 1.0)[:, None]
     sw = np.ones(n) if weights is None else np.sqrt(weights)
-    R = np.zeros((0, d * features.shape[1]))
-    z = np.zeros(0)
-    for start in range(0, n, chunk_size):
-        stop = min(start + chunk_size, n)
-        rows = khatri_rao_rows(directions[start:stop] * sw[start:stop, None],
-                               features[start:stop])
-        Q, R = np.linalg.qr(np.vstack([R, rows]))
-        z = Q.T @ np.concatenate([z, norms[start:stop] * sw[start:stop]])
+    R, z = triangular_factor(
+        lambda start, stop: khatri_rao_rows(
+            directions[start:stop] * sw[start:stop, None], features[start:stop]
+        ),
+        norms * sw,
+        chunk_size=chunk_size,
+    )
     if alpha > 0:
         Q, R = np.linalg.qr(np.vstack([R, np.sqrt(alpha) * np.eye(R.shape[1])]))
         z = Q.T @ np.concatenate([z, np.zeros(R.shape[1])])
