@@ -37,6 +37,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.neighbors import NearestNeighbors
+from threadpoolctl import threadpool_limits
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.parallel import Parallel, delayed
@@ -135,6 +136,14 @@ class _Subproblem:
         return (self.basis.Q.T @ Tw).T
 
     def run(self, C0, max_iter, tol, lam0=None):
+        # One BLAS thread per run: the matrices are small (d*m <= a few hundred),
+        # where OpenBLAS threads only cost -- 70x slower Cholesky when the cores
+        # are busy -- and parallelism comes from running starts side by side.
+        # It also makes the result independent of n_jobs bit for bit.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._run(C0, max_iter, tol, lam0)
+
+    def _run(self, C0, max_iter, tol, lam0):
         return levenberg_marquardt_e1(
             self.basis.Q,
             self.U,
