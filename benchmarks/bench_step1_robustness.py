@@ -89,8 +89,8 @@ ESTIMATOR_CONFIGS = {
     "direct + 8 restarts": ("direct", 8),
     "differences only": ("differences", 0),
     "auto": ("auto", 0),
-    "auto + 4 restarts": ("auto", 4),
-    "auto + 8 restarts (default)": ("auto", 8),
+    "auto + 4 restarts (default)": ("auto", 4),
+    "auto + 8 restarts": ("auto", 8),
 }
 RAW = "raw features (direct)"
 ORACLE = "oracle: LM from LS fit of true ns"
@@ -102,8 +102,8 @@ ALIASES = {
     "direct8": "direct + 8 restarts",
     "differences": "differences only",
     "auto": "auto",
-    "auto4": "auto + 4 restarts",
-    "auto8": "auto + 8 restarts (default)",
+    "auto4": "auto + 4 restarts (default)",
+    "auto8": "auto + 8 restarts",
     "raw": RAW,
     "oracle": ORACLE,
     "reference": REFERENCE,

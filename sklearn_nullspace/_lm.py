@@ -282,12 +282,12 @@ def levenberg_marquardt_e1(
     lam = lam0
     nu = 2.0
     for n_iter in range(1, max_iter + 1):
+        if objective <= tiny:
+            return LMResult(C, e1, objective, n_iter - 1, True, "objective is zero", lam)
         r, G = e1_residuals(V, U, eps2)
         H = khatri_rao_gram(G, Q, weights, chunk_size=chunk_size)
         grad = khatri_rao_rhs(G, Q, r, weights).ravel() + pen_flat * C.ravel()
         H[np.diag_indices(n_params)] += pen_flat
-        if objective <= tiny:
-            return LMResult(C, e1, objective, n_iter, True, "objective is zero", lam)
         col_norms = np.sqrt(np.clip(np.diag(H), 0.0, None))
         cosine = np.abs(grad) / (col_norms * np.sqrt(objective) + tiny)
         if cosine.max() <= tol:

@@ -207,8 +207,10 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         Starting fits: ``"direct"`` is the least-squares fit of ``u`` (the
         authors' toolbox), ``"differences"`` the local-differences estimates
         of ``ns`` (module docstring), ``"auto"`` both.
-    n_restarts : int, default=8
-        Additional starts: random perturbations of the starting fits.
+    n_restarts : int, default=4
+        Additional starts: random perturbations of the starting fits. In
+        ``benchmarks/bench_step1_robustness.py`` 4 matched or beat 8 on every
+        problem kind at about 60 % of the cost.
     alpha : float, default=0.0
         Ridge penalty ``alpha * ||W||^2``.
     max_iter : int, default=300
@@ -288,7 +290,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         model="parametric",
         sigma2=0.25,
         init="auto",
-        n_restarts=8,
+        n_restarts=4,
         alpha=0.0,
         max_iter=300,
         tol=1e-10,
