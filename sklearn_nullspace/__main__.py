@@ -1,10 +1,15 @@
-"""Command line: ``python -m sklearn_nullspace demo``.
+"""Command line: ``python -m sklearn_nullspace demo | reproduce``.
 
 ``demo`` generates demonstrations under several task constraints on two of the
 built-in plants (the paper's 2-D toy system and the planar 3-link arm), fits
 the two-step learner and the direct baseline (plain regression of ``u``,
 paper eq. 4) on 90 % of the samples, and prints their errors on the held-out
 10 % side by side.
+
+``reproduce toy [--trials N] [--n-jobs J] [--out DIR]`` reproduces the
+paper's toy experiment (Tables I and II, Fig. 4) and writes CSV, markdown and
+PNG files into ``DIR`` (default ``benchmarks/results``); see
+:mod:`sklearn_nullspace.experiments`.
 """
 
 import argparse
@@ -120,9 +125,54 @@ def main(argv=None):
     p_demo = sub.add_parser("demo", help="fit two-step and direct on built-in data")
     p_demo.add_argument("--seed", type=int, default=0)
     p_demo.add_argument("--n-jobs", type=int, default=None)
+    p_rep = sub.add_parser("reproduce", help="reproduce a paper experiment (needs matplotlib)")
+    p_rep.add_argument("experiment", choices=["toy"],
+                       help="which experiment (planar and kuka to follow)")
+    p_rep.add_argument("--trials", type=int, default=50,
+                       help="trials per setting of the tables (paper: 50)")
+    p_rep.add_argument("--n-jobs", type=int, default=2, help="joblib workers over trials")
+    p_rep.add_argument("--out", default="benchmarks/results", help="output directory")
+    p_rep.add_argument("--seed", type=int, default=0, help="master seed")
     args = parser.parse_args(argv)
     if args.command == "demo":
         demo(seed=args.seed, n_jobs=args.n_jobs)
+    elif args.command == "reproduce":
+        return reproduce(args.experiment, n_trials=args.trials, n_jobs=args.n_jobs,
+                         out=args.out, master_seed=args.seed)
+    return 0
+
+
+def reproduce(experiment, *, n_trials=50, n_jobs=2, out="benchmarks/results", master_seed=0):
+    """Run one of :data:`sklearn_nullspace.experiments.EXPERIMENTS` and list its files.
+
+    Parameters
+    ----------
+    experiment : str
+        Experiment name, e.g. ``"toy"``.
+    n_trials : int, default=50
+        Trials per setting.
+    n_jobs : int, default=2
+        joblib workers over trials.
+    out : str, default="benchmarks/results"
+        Output directory.
+    master_seed : int, default=0
+        The one seed of the run.
+
+    Returns
+    -------
+    status : int
+        0 on success.
+    """
+    # Imported here so that ``demo`` does not load the experiment modules.
+    from sklearn_nullspace.experiments import EXPERIMENTS
+
+    paths = EXPERIMENTS[experiment](n_trials=n_trials, n_jobs=n_jobs, out=out,
+                                    master_seed=master_seed)
+    wall = paths.pop("wall_seconds", None)
+    for path in paths.values():
+        print(path)
+    if wall is not None:
+        print(f"wall time: {wall:.0f} s")
     return 0
 
 

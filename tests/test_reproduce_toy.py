@@ -1,0 +1,143 @@
+"""Smoke tests of the toy reproduction, its command line and the toolbox comparison."""
+
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sklearn_nullspace import __main__ as cli
+from sklearn_nullspace.experiments import EXPERIMENTS, toy
+
+REPO = Path(__file__).resolve().parents[1]
+COMPARE = REPO / "examples" / "compare_toolbox.py"
+
+
+def _reference_dir():
+    env = os.environ.get("SKLEARN_NULLSPACE_TOOLBOX_REF")
+    return Path(env) if env else REPO.parent / "shared" / "reference" / "toolbox-toy"
+
+
+def _load_compare():
+    spec = importlib.util.spec_from_file_location("compare_toolbox", COMPARE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("toy")
+    paths = toy.run(2, n_jobs=2, out=str(out), fig_trials=1, noise_levels=(0.0, 0.1),
+                    trajectory_counts=(5, 10), progress=False)
+    return out, paths
+
+
+def test_toy_files_appear(toy_run):
+    out, paths = toy_run
+    for name in ("toy_trials.csv", "toy_tables.md", "toy_fig4.csv", "toy_fig4.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0
+    assert paths["wall_seconds"] > 0
+    assert (out / "toy_fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_toy_trials_are_finite_and_novel_beats_direct(toy_run):
+    out, _ = toy_run
+    df = pd.read_csv(out / "toy_trials.csv")
+    # 3 policies x 2 trials x (direct, novel, novel_cv)
+    assert len(df) == 3 * 2 * 3
+    assert set(df.method) == {"direct", "novel", "novel_cv"}
+    metrics = ["E_ns_g0", "E_ns_g1", "E1_g0", "E1_g1", "nUPE", "nCPE"]
+    assert np.isfinite(df[metrics].to_numpy()).all()
+    assert (df[metrics].to_numpy() >= 0).all()
+    for _, sel in df.groupby("policy"):
+        direct = sel[sel.method == "direct"]
+        novel = sel[sel.method == "novel"]
+        for col in ("E_ns_g0", "E_ns_g1", "nCPE"):
+            assert novel[col].mean() < direct[col].mean()
+    # Same seeds for every policy (paired data sets), two distinct trials.
+    assert df.groupby("policy").seed.nunique().eq(2).all()
+
+
+def test_toy_tables_show_paper_values(toy_run):
+    out, _ = toy_run
+    text = (out / "toy_tables.md").read_text()
+    assert "Table I" in text and "Table II" in text
+    # Paper's Table I, linear novel E_ns, and Table II, limit cycle novel nUPE.
+    assert "4.20e-04 ± 1.88e-03" in text
+    assert "1.41e-01 ± 2.36e-01" in text
+    for name in ("Direct", "Novel (ours)", "Linear", "Sinusoidal", "Limit cycle"):
+        assert name in text
+
+
+def test_toy_fig4_csv(toy_run):
+    out, _ = toy_run
+    df = pd.read_csv(out / "toy_fig4.csv")
+    assert set(df.sweep) == {"noise", "trajectories"}
+    assert sorted(df[df.sweep == "noise"].value.unique()) == [0.0, 0.1]
+    assert sorted(df[df.sweep == "trajectories"].value.unique()) == [5, 10]
+    assert np.isfinite(df[["nUPE", "nCPE", "E_ns"]].to_numpy()).all()
+    assert (df[df.sweep == "noise"].n_trajectories == 40).all()
+
+
+def test_trial_seeds_are_reproducible_and_distinct():
+    from sklearn_nullspace.experiments._common import trial_seeds
+
+    a = trial_seeds(0, 50)
+    assert a == trial_seeds(0, 50) and len(set(a)) == 50
+    assert a[:5] == trial_seeds(0, 5)
+    assert trial_seeds(0, 5, stream=1) != a[:5]
+
+
+def test_cli_reproduce_dispatches(monkeypatch, capsys, tmp_path):
+    calls = {}
+
+    def fake_run(**kwargs):
+        calls.update(kwargs)
+        return {"tables_md": str(tmp_path / "x.md"), "wall_seconds": 1.0}
+
+    monkeypatch.setitem(EXPERIMENTS, "toy", fake_run)
+    status = cli.main(["reproduce", "toy", "--trials", "3", "--n-jobs", "1",
+                       "--out", str(tmp_path)])
+    assert status == 0
+    assert calls == {"n_trials": 3, "n_jobs": 1, "out": str(tmp_path), "master_seed": 0}
+    assert "x.md" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli.main(["reproduce", "planar"])  # not there yet
+
+
+def test_package_does_not_import_matplotlib():
+    import subprocess
+    import sys
+
+    code = ("import sys, sklearn_nullspace, sklearn_nullspace.experiments, "
+            "sklearn_nullspace.__main__; print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_demo_still_runs():
+    _, data, b1, b2 = cli._demo_problems(0)[0]  # the toy plant only, for speed
+    rows = cli.evaluate_methods(data, b1, b2, seed=0)
+    assert {r["method"] for r in rows} == {"two-step (ours)", "direct (eq. 4)"}
+
+
+@pytest.mark.skipif(not (_reference_dir() / "data_linear.csv").is_file(),
+                    reason="shared toolbox reference data not available")
+def test_compare_toolbox_smoke(tmp_path):
+    compare = _load_compare()
+    paths = compare.compare(str(_reference_dir()), str(tmp_path), repeats=1, variants=False)
+    md, csv = Path(paths["md"]), Path(paths["csv"])
+    assert md.is_file() and csv.is_file()
+    df = pd.read_csv(csv)
+    assert list(df.policy) == ["linear", "sinusoid"]
+    cols = ["step1_s", "step2_s", "E_ns", "nUPE", "nCPE", "E_ns_ratio"]
+    assert np.isfinite(df[cols].to_numpy()).all()
+    # Step 1 on the linear toy is the method's easy case: far below the toolbox.
+    lin = df[df.policy == "linear"].iloc[0]
+    assert lin.E_ns < 1e-3 * lin.toolbox_E_ns
+    text = md.read_text()
+    assert "toolbox (Octave)" in text and "ddof" in text
