@@ -13,7 +13,7 @@ with the toolbox's numbers and the ratios beside ours.
 
 Diagnostic rows (same data) show where the step-1 time goes: a single start
 per group (from the local-differences estimate, or from the direct fit as the
-toolbox does) instead of our default 10 starts, and step 2 with its ridge
+toolbox does) instead of our default multi-start, and step 2 with its ridge
 chosen by trajectory-wise CV on the training points (ground-truth free).
 
 The reference folder is found at ``$SKLEARN_NULLSPACE_TOOLBOX_REF`` or else
@@ -64,7 +64,7 @@ TOOLBOX = {
 ERROR_TARGET, SPEED_TARGET = 10.0, 100.0
 
 STEP1_VARIANTS = {
-    "default": {},  # direct + local-differences starts, 8 perturbed restarts
+    "default": {},  # direct + local-differences starts + n_restarts perturbations
     "one start (differences)": {"init": "differences", "n_restarts": 0},
     "one start (direct, as toolbox)": {"init": "direct", "n_restarts": 0},
 }
@@ -204,6 +204,11 @@ def oracle_step2(data, alpha):
             constrained_policy_error(data["pi"][te], pi, data["N"][te]))
 
 
+def _n_starts():
+    """Starts per group of the default step 1 on 2-D data (direct, differences, restarts)."""
+    return 2 + NullspaceComponentRegressor().n_restarts
+
+
 def _ratio(a, b):
     return a / b if b > 0 else float("inf")
 
@@ -332,8 +337,9 @@ def _markdown(rows, repeats):
         "(factor (n-1)/n), far below the ratios shown.",
         "- E_ns is pooled over the test points of both groups; nCPE uses the true "
         "projections N and is normalised by var(pi).",
-        "- Step-1 variants: 'default' runs 10 starts per group (the direct fit, the "
-        "local-differences estimate, 8 perturbations), screens them for 30 LM "
+        f"- Step-1 variants: 'default' runs {_n_starts()} starts per group (the direct "
+        f"fit, the local-differences estimate, {_n_starts() - 2} perturbations), "
+        "screens them for 30 LM "
         "iterations and continues the best quarter; 'one start' variants run a "
         "single start per group (`n_restarts=0` and `init='differences'` or "
         "`init='direct'`, the latter being the toolbox's protocol).",
@@ -352,7 +358,8 @@ def _findings(rows):
         d = sel["ours, default"]
         if d["step1_speedup"] < SPEED_TARGET:
             text = (f"- {policy}, step-1 time: {d['step1_s']:.3f} s "
-                    f"({d['step1_speedup']:.0f}x) with the default 10 starts per group "
+                    f"({d['step1_speedup']:.0f}x) with the default {_n_starts()} starts "
+                    "per group "
                     f"(LM iterations of the kept starts {d['lm_iter_g1']} / {d['lm_iter_g2']}).")
             one = sel.get("ours, step 1 one start (differences)")
             if one is not None:

@@ -521,6 +521,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
                   "s.d.); errors are measured at the noise-free test states against the "
                   "noise-free truth. The noise sweep uses 40 trajectories per group, the "
                   "data-size sweep no noise."]
+    step1 = make_learner(0).nullspace
     fits = [r for r in rows if r["method"] == "novel"]
     not_conv = sum(not r["converged"] for r in fits)
     lines += [
@@ -535,8 +536,9 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         "- Novel (ours): `TwoStepNullspaceLearner(NullspaceComponentRegressor("
         "RBFFeatures(36, centers='grid')), ConstraintConsistentPolicy(RBFFeatures(36, "
         "centers='grid')))`, all other parameters at their defaults (step 1: "
-        "direct and local-differences starts plus 8 perturbed restarts, lowest "
-        "training E1 kept; step 2: ridge alpha = 1e-6). Grid over the extent of "
+        f"direct and local-differences starts plus {step1.n_restarts} perturbed "
+        "restarts, lowest training E1 kept; step 2: ridge alpha = "
+        f"{make_learner(0).policy.alpha:g}). Grid over the extent of "
         "the training states (per group in step 1), widths = mean distance "
         "between centres. Nothing is tuned on test ground truth.",
         "- Novel, step-2 ridge by CV: the same step 1; step 2's alpha chosen from "
