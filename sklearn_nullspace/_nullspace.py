@@ -385,32 +385,44 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         return targets or [Ug]
 
     def _starts(self, sub, targets, rng):
-        """Deterministic starts followed by ``n_restarts`` perturbed ones."""
+        """Deterministic starts, and ``n_restarts`` perturbations of them."""
         base = [sub.least_squares(T) for T in targets]
-        starts = list(base)
+        perturbed = []
         for i in range(self.n_restarts):
             C = base[i % len(base)]
             # Perturbation of half the coefficients' RMS: measured to keep
             # about half the starts in the global basin (random weights: ~0).
             rms = np.linalg.norm(C) / np.sqrt(C.size) + np.finfo(float).tiny
-            starts.append(C + 0.5 * rms * rng.standard_normal(C.shape))
-        return starts
+            perturbed.append(C + 0.5 * rms * rng.standard_normal(C.shape))
+        return base, perturbed
 
     def _run_starts(self, subs, starts):
-        """Screen every start briefly, continue the best, keep the lowest E1."""
+        """Screen the starts briefly, continue the best, keep the lowest E1.
+
+        The deterministic starts are screened first; the perturbed ones only
+        for problems where no deterministic start reached the zero-residual
+        basin (nothing can beat an exact fit, so they would be wasted).
+        """
         screen_iter = min(30, self.max_iter)
         parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
-        jobs = [(i, j) for i, s in enumerate(starts) for j in range(len(s))]
-        screened = parallel(
-            delayed(subs[i].run)(starts[i][j], screen_iter, self.tol) for i, j in jobs
-        )
+
+        def screen(jobs):
+            runs = parallel(delayed(subs[i].run)(C0, screen_iter, self.tol) for i, C0 in jobs)
+            for (i, _), res in zip(jobs, runs):
+                by_problem[i].append(res)
+
+        def exact(i):
+            return min(r.e1 for r in by_problem[i]) <= _ZERO_RESIDUAL * subs[i].scale
+
         by_problem = [[] for _ in subs]
-        for (i, _), res in zip(jobs, screened):
-            by_problem[i].append(res)
+        screen([(i, C0) for i, (base, _) in enumerate(starts) for C0 in base])
+        screen(
+            [(i, C0) for i, (_, extra) in enumerate(starts) if not exact(i) for C0 in extra]
+        )
         todo = []
         for i, runs in enumerate(by_problem):
             order = np.argsort([r.objective for r in runs], kind="stable")
-            if runs[order[0]].e1 <= _ZERO_RESIDUAL * subs[i].scale:
+            if exact(i):
                 keep = order[:1]
             else:
                 keep = order[: max(2, int(np.ceil(len(runs) / 4)))]

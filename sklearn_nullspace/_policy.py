@@ -36,36 +36,82 @@ _ZERO_NORM = 1e-10
 _MIN_WEIGHT = 1e-6
 
 
-def consistent_least_squares(features, V, weights=None, alpha=0.0, rcond=1e-12,
+def consistent_least_squares(features, V, weights=None, alpha="gcv", rcond=1e-12,
                              chunk_size=CHUNK_SIZE):
-    """Closed-form CCL weights ``W`` (d, m) for features (n, m) and targets V (n, d).
+    """Closed-form CCL weights for features (n, m) and targets V (n, d).
 
-    Minimises ``sum_n w_n (||v_n|| - v_hat_n . W f_n)^2 + alpha ||W||^2`` and
-    returns the minimum-norm ``W`` among the minimisers, as ``lstsq`` would.
-    Minimum norm *in the weights* matters: the part of the policy that every
-    constraint hides is unidentified, and small weights on normalised RBFs
-    mean a smooth policy there (orthonormalising the features first, as step 1
-    does, measured 1000x worse nUPE on the planar arm). The design rows
-    ``kron(v_hat_n, f_n)`` are reduced chunk by chunk to a triangular factor
-    (TSQR), so memory stays at ``chunk_size * d * m`` and the conditioning is
-    not squared as in the normal equations.
+    Minimises ``sum_n w_n (||v_n|| - v_hat_n . W f_n)^2 + alpha ||W||^2``.
+    Small weights matter: the part of the policy that every constraint hides
+    is unidentified, and small weights on normalised RBFs mean a smooth policy
+    there (orthonormalising the features first, as step 1 does, measured 1000x
+    worse nUPE on the planar arm). The design rows ``kron(v_hat_n, f_n)`` are
+    reduced chunk by chunk to a triangular factor (TSQR), so memory stays at
+    ``chunk_size * d * m`` and the conditioning is not squared as in the
+    normal equations. One SVD of that factor then gives the solution for any
+    ``alpha``, which makes generalised cross-validation free.
+
+    Parameters
+    ----------
+    features : ndarray of shape (n_samples, m)
+        Features ``f_n``.
+    V : ndarray of shape (n_samples, d)
+        Targets (nonzero rows).
+    weights : ndarray of shape (n_samples,), default=None
+        Sample weights.
+    alpha : float or "gcv", default="gcv"
+        Ridge penalty, or ``"gcv"`` to pick it by generalised cross-validation
+        over a log grid.
+    rcond : float, default=1e-12
+        Relative singular-value cut-off (the ``alpha -> 0`` limit is lstsq).
+    chunk_size : int, default=CHUNK_SIZE
+        Rows per TSQR block.
+
+    Returns
+    -------
+    coef : ndarray of shape (d, m)
+        Policy weights ``W``.
+    alpha : float
+        The penalty used.
     """
     n, d = V.shape
     norms = np.linalg.norm(V, axis=1)
     directions = V / np.where(norms > 0, norms, 1.0)[:, None]
     sw = np.ones(n) if weights is None else np.sqrt(weights)
+    targets = norms * sw
     R, z = triangular_factor(
         lambda start, stop: khatri_rao_rows(
             directions[start:stop] * sw[start:stop, None], features[start:stop]
         ),
-        norms * sw,
+        targets,
         chunk_size=chunk_size,
     )
-    if alpha > 0:
-        Q, R = np.linalg.qr(np.vstack([R, np.sqrt(alpha) * np.eye(R.shape[1])]))
-        z = Q.T @ np.concatenate([z, np.zeros(R.shape[1])])
-    coef = np.linalg.lstsq(R, z, rcond=rcond)[0]
-    return coef.reshape(d, features.shape[1])
+    U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
+    keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
+    svals, proj, Vt = svals[keep], (U_r.T @ z)[keep], Vt[keep]
+    if alpha == "gcv":
+        # n = total weight, so a weight of 2 acts like a repeated row.
+        n_eff = float(n if weights is None else np.sum(weights))
+        alpha = _gcv_alpha(svals, proj, float(targets @ targets), n_eff)
+    coef = Vt.T @ (proj * svals / (svals**2 + alpha))
+    return coef.reshape(d, features.shape[1]), float(alpha)
+
+
+def _gcv_alpha(svals, proj, total, n):
+    """Ridge penalty minimising ``n RSS / (n - dof)^2`` over a log grid.
+
+    With ``R = U S V^T`` and ``p = U^T z``, the residual sum of squares of the
+    ridge solution is ``total - ||p||^2 + sum (alpha / (s^2 + alpha))^2 p^2``
+    and its degrees of freedom ``sum s^2 / (s^2 + alpha)``.
+    """
+    if svals.size == 0:
+        return 0.0
+    grid = svals.max() ** 2 * np.logspace(-16, 0, 65)
+    outside = max(total - float(proj @ proj), 0.0)
+    shrink = grid[:, None] / (svals**2 + grid[:, None])
+    rss = outside + ((shrink * proj) ** 2).sum(axis=1)
+    dof = (1.0 - shrink).sum(axis=1)
+    gcv = n * rss / np.maximum(n - dof, 1.0) ** 2
+    return float(grid[np.argmin(gcv)])
 
 
 class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -85,11 +131,18 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         weighted linear models with receptive-field variance ``sigma2``.
     sigma2 : float, default=0.25
         Receptive-field variance of the local linear models.
-    alpha : float, default=1e-6
-        Ridge penalty ``alpha * ||W||^2`` on the weights. Step 1's estimates are
-        never exact, and without a penalty the poorly identified directions
-        amplify their errors (planar arm, 100 RBFs: nUPE 15 at ``alpha=0``,
-        0.3 at ``1e-6``, 0.1-0.3 at ``1e-4``); tune it with ``GridSearchCV``.
+    alpha : float or "gcv", default="gcv"
+        Ridge penalty ``alpha * ||W||^2`` on the weights, or ``"gcv"`` to choose
+        it by generalised cross-validation (closed form, no refits). Step 1's
+        estimates are never exact, and without a penalty the poorly identified
+        directions amplify their errors (planar arm, 100 RBFs: nUPE 15 at
+        ``alpha=0``); a fixed penalty that suits one data set biases another
+        (toy, sinusoidal policy: nCPE 3e-2 at ``1e-6``, 1e-7 at 0). GCV treats
+        step 1's errors as independent; where they are smooth and correlated
+        it can pick too little penalty (planar arm, 5 seeds: nUPE 0.90 with
+        GCV, 0.38 with ``1e-6``; toy sinusoidal, 8 seeds: 0.17 with GCV, 0.86
+        with ``1e-6``). Tune it with ``GridSearchCV`` and trajectory folds when
+        it matters.
     random_state : int, RandomState instance or None, default=None
         Seeds the default basis's k-means.
 
@@ -103,6 +156,9 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         Local-model centres (``"local_linear"``).
     local_coefs_ : ndarray of shape (n_local_models, d, n_features + 1)
         Local models ``B_m`` acting on ``(x - c_m, 1)`` (``"local_linear"``).
+    alpha_ : float or ndarray of shape (n_local_models,)
+        Ridge penalty used (chosen by GCV when ``alpha="gcv"``); one per local
+        model for ``"local_linear"``.
     n_dropped_ : int
         Training rows left out because their target had (near) zero norm.
     n_features_in_ : int
@@ -128,12 +184,12 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         "basis": [HasMethods(["fit", "transform"]), None],
         "model": [StrOptions({"parametric", "local_linear"})],
         "sigma2": [Interval(numbers.Real, 0, None, closed="neither")],
-        "alpha": [Interval(numbers.Real, 0, None, closed="left")],
+        "alpha": [Interval(numbers.Real, 0, None, closed="left"), StrOptions({"gcv"})],
         "random_state": ["random_state"],
     }
 
     def __init__(
-        self, basis=None, *, model="parametric", sigma2=0.25, alpha=1e-6, random_state=None
+        self, basis=None, *, model="parametric", sigma2=0.25, alpha="gcv", random_state=None
     ):
         self.basis = basis
         self.model = model
@@ -180,19 +236,20 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
                 basis.set_params(random_state=self.random_state)
             features = basis.fit_transform(X)
             self.basis_ = basis
-            self.coef_ = consistent_least_squares(features, V, w, self.alpha)
+            self.coef_, self.alpha_ = consistent_least_squares(features, V, w, self.alpha)
         else:
             centers = place_centers(X, self.sigma2)
             weights = receptive_weights(X, centers, self.sigma2) * w[:, None]
-            coefs = []
+            fits = []
             for m, center in enumerate(centers):
                 keep = weights[:, m] > _MIN_WEIGHT
                 feats = with_bias(X[keep] - center)
-                coefs.append(
+                fits.append(
                     consistent_least_squares(feats, V[keep], weights[keep, m], self.alpha)
                 )
             self.centers_ = centers
-            self.local_coefs_ = np.stack(coefs)
+            self.local_coefs_ = np.stack([coef for coef, _ in fits])
+            self.alpha_ = np.array([alpha for _, alpha in fits])
         return self
 
     def predict(self, X):

@@ -268,7 +268,7 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
     _group_metrics(row, ns_t, Ut, ns_pred, gt)
     row.update(nUPE=unconstrained_policy_error(pi_t, pi_pred),
                nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
-               alpha=learner.policy_.alpha, fit_seconds=seconds, **extra)
+               alpha=learner.policy_.alpha_, fit_seconds=seconds, **extra)
     rows.append(row)
 
     if cv_alpha:
@@ -538,7 +538,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         "centers='grid')))`, all other parameters at their defaults (step 1: "
         f"direct and local-differences starts plus {step1.n_restarts} perturbed "
         "restarts, lowest training E1 kept; step 2: ridge alpha = "
-        f"{make_learner(0).policy.alpha:g}). Grid over the extent of "
+        f"{make_learner(0).policy.alpha!s}). Grid over the extent of "
         "the training states (per group in step 1), widths = mean distance "
         "between centres. Nothing is tuned on test ground truth.",
         "- Novel, step-2 ridge by CV: the same step 1; step 2's alpha chosen from "
