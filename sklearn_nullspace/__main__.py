@@ -7,8 +7,9 @@ paper eq. 4) on 90 % of the samples, and prints their errors on the held-out
 10 % side by side.
 
 ``reproduce toy [--trials N] [--n-jobs J] [--out DIR]`` reproduces the
-paper's toy experiment (Tables I and II, Fig. 4) and writes CSV, markdown and
-PNG files into ``DIR`` (default ``benchmarks/results``); see
+paper's toy experiment (Tables I and II, Fig. 4), ``reproduce planar`` its
+planar 3-link arm experiment (Tables III-V, Fig. 5); each writes CSV,
+markdown and PNG files into ``DIR`` (default ``benchmarks/results``); see
 :mod:`sklearn_nullspace.experiments`.
 """
 
@@ -126,8 +127,8 @@ def main(argv=None):
     p_demo.add_argument("--seed", type=int, default=0)
     p_demo.add_argument("--n-jobs", type=int, default=None)
     p_rep = sub.add_parser("reproduce", help="reproduce a paper experiment (needs matplotlib)")
-    p_rep.add_argument("experiment", choices=["toy"],
-                       help="which experiment (planar and kuka to follow)")
+    p_rep.add_argument("experiment", choices=["toy", "planar"],
+                       help="which experiment (kuka to follow)")
     p_rep.add_argument("--trials", type=int, default=50,
                        help="trials per setting of the tables (paper: 50)")
     p_rep.add_argument("--n-jobs", type=int, default=2, help="joblib workers over trials")
@@ -148,7 +149,7 @@ def reproduce(experiment, *, n_trials=50, n_jobs=2, out="benchmarks/results", ma
     Parameters
     ----------
     experiment : str
-        Experiment name, e.g. ``"toy"``.
+        Experiment name, e.g. ``"toy"`` or ``"planar"``.
     n_trials : int, default=50
         Trials per setting.
     n_jobs : int, default=2

@@ -88,3 +88,14 @@ def paper_cell(pair, fmt="{:.2e}"):
     if pair is None:
         return "-"
     return f"{fmt.format(pair[0])} ± {fmt.format(pair[1])}"
+
+
+def uniform_rows(rows):
+    """Rows with the union of all keys (missing ones empty), in first-seen order.
+
+    For :func:`write_csv` when methods record different columns.
+    """
+    keys = []
+    for row in rows:
+        keys += [k for k in row if k not in keys]
+    return [{k: row.get(k, "") for k in keys} for row in rows]
