@@ -392,21 +392,41 @@ def plot_fig5(runs, path):
         ax_arm, ax_q = axes[row]
         n_steps = len(runs[(space, "true")].X) - 1
         steps = _pose_steps(n_steps)
+        # The joint axis covers the rollouts that stay within +-360 deg; one
+        # that does not (Direct off its data can spin the joints by thousands
+        # of degrees) is clipped and its final angles written out.
+        shown = [np.rad2deg(runs[(space, m)].X) for m in methods]
+        shown = np.concatenate([q for q in shown if np.abs(q).max() <= 360] or shown[:2])
+        lo, hi = shown.min(), shown.max()
+        lo, hi = lo - 0.15 * (hi - lo) - 5, hi + 0.15 * (hi - lo) + 5
+        notes = []
         for method, (name, colour) in methods.items():
             run = runs[(space, method)]
+            q = np.rad2deg(run.X)
             pts = run.plant.joint_positions(run.X[steps])
             for j, (step, p) in enumerate(zip(steps, pts)):
                 last = j == len(steps) - 1
                 ax_arm.plot(p[:, 0], p[:, 1], "-o", color=colour, ms=3,
                             lw=2.0 if last else 1.0, alpha=1.0 if last else 0.25,
                             label=name if last else None)
-            tip = run.plant.joint_positions(run.X)[:, -1]
+            # Tip path while the joints stay in range (a spinning arm's path is
+            # a scribble).
+            inside = np.all((q >= lo) & (q <= hi), axis=1)
+            n_in = len(q) if inside.all() else int(np.argmin(inside))
+            tip = run.plant.joint_positions(run.X[:max(n_in, 1)])[:, -1]
             ax_arm.plot(tip[:, 0], tip[:, 1], color=colour, lw=0.8, alpha=0.6)
-            q = np.rad2deg(run.X)
+            if n_in < len(q):
+                notes.append(f"{name} leaves the range at t = {run.time[n_in]:.2f} s; "
+                             "final q = (" + ", ".join(f"{v:.0f}" for v in q[-1])
+                             + ") deg")
             for k in range(3):
                 ax_q.plot(run.time, q[:, k], joint_styles[k], color=colour, lw=1.2,
                           label=name if k == 0 else None)
                 ax_q.plot(run.time[steps], q[steps, k], "s", color=colour, ms=4)
+        ax_q.set_ylim(lo, hi)
+        for i, note in enumerate(notes):
+            ax_q.text(0.02, 0.03 + 0.06 * i, note, transform=ax_q.transAxes, fontsize=7,
+                      color="blue" if "Direct" in note else "black")
         if space == "xy":
             ax_arm.plot(*target, "x", color="green", ms=10, mew=2, label="target")
         else:
