@@ -15,8 +15,9 @@ minima. How we find the global one (measured in
   the *local-differences* fits (below), and ``n_restarts`` random
   perturbations of those; purely random weights almost never reach the
   global minimum and are not used;
-- all starts run a short screening phase, the best continue, and the one
-  with the lowest training E1 is kept.
+- the deterministic starts run a short screening phase first; the
+  perturbed ones only where none of them fitted exactly; the best continue,
+  and the one with the lowest training E1 is kept.
 
 Local-differences start. Trajectories with different task commands that
 pass through the same region differ in their actions by ``A^+ (b_n - b_m)``,
@@ -37,11 +38,11 @@ import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.neighbors import NearestNeighbors
-from threadpoolctl import threadpool_limits
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted, validate_data
+from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace._basis import RBFFeatures
 from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
@@ -51,13 +52,13 @@ from sklearn_nullspace._local import (
     receptive_weights,
     with_bias,
 )
-from sklearn_nullspace.metrics import projection_error
 from sklearn_nullspace._validation import (
     as_2d_targets,
     check_groups,
     check_known_groups,
     check_targets,
 )
+from sklearn_nullspace.metrics import projection_error
 
 __all__ = ["NullspaceComponentRegressor"]
 
@@ -72,6 +73,8 @@ _MIN_WEIGHT = 1e-6
 # the training states barely excite would need huge weights and extrapolate
 # wildly between samples.
 _RCOND = 1e-10
+# Samples per block in the local-differences estimate.
+_NEIGHBOUR_BLOCK = 8192
 
 
 def local_nullspace_targets(X, U, rank, n_neighbors=30):
@@ -103,18 +106,25 @@ def local_nullspace_targets(X, U, rank, n_neighbors=30):
     n_neighbors = min(n_neighbors, len(X))
     if n_neighbors <= X.shape[1] + 1:
         return U.copy()
-    idx = NearestNeighbors(n_neighbors=n_neighbors).fit(X).kneighbors(X, return_distance=False)
-    offsets = X[idx] - X[:, None, :]
-    design = np.concatenate([np.ones(offsets.shape[:2] + (1,)), offsets], axis=2)
-    gram = np.einsum("nki,nkj->nij", design, design)
-    # A tiny ridge keeps degenerate neighbourhoods (collinear states) solvable.
-    gram += 1e-10 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(design.shape[2])
-    local = U[idx]
-    coef = np.linalg.solve(gram, np.einsum("nki,nkj->nij", design, local))
-    residuals = local - np.einsum("nki,nij->nkj", design, coef)
-    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", residuals, residuals))
-    task = vecs[:, :, -rank:]  # largest spread: the task directions
-    return U - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, U))
+    nn = NearestNeighbors(n_neighbors=n_neighbors).fit(X)
+    out = np.empty_like(U)
+    # Blocks of samples bound the (block, n_neighbors, d) temporaries.
+    for start in range(0, len(X), _NEIGHBOUR_BLOCK):
+        rows = slice(start, min(start + _NEIGHBOUR_BLOCK, len(X)))
+        idx = nn.kneighbors(X[rows], return_distance=False)
+        offsets = X[idx] - X[rows, None, :]
+        design = np.concatenate([np.ones(offsets.shape[:2] + (1,)), offsets], axis=2)
+        gram = np.einsum("nki,nkj->nij", design, design)
+        # A tiny ridge keeps degenerate neighbourhoods (collinear states) solvable.
+        gram += 1e-10 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(design.shape[2])
+        local = U[idx]
+        coef = np.linalg.solve(gram, np.einsum("nki,nkj->nij", design, local))
+        residuals = local - np.einsum("nki,nij->nkj", design, coef)
+        _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", residuals, residuals))
+        task = vecs[:, :, -rank:]  # largest spread: the task directions
+        u = U[rows]
+        out[rows] = u - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, u))
+    return out
 
 
 class _Subproblem:

@@ -1,0 +1,43 @@
+"""Step 1 internals: the local-differences start and the start schedule."""
+
+import numpy as np
+
+import sklearn_nullspace._nullspace as step1
+from sklearn_nullspace import LinearFeatures, NullspaceComponentRegressor
+from sklearn_nullspace.metrics import nullspace_error
+
+
+def test_local_differences_recover_ns_under_constant_constraint(attractor_demos):
+    # Constant A and many crossing trajectories: the residuals of the local
+    # affine fits span exactly the task direction, so N u = ns is recovered.
+    d = attractor_demos
+    mask = d["groups"] == 0
+    estimate = step1.local_nullspace_targets(d["X"][mask], d["U"][mask], rank=1)
+    direct = nullspace_error(d["ns"][mask], d["U"][mask])
+    assert nullspace_error(d["ns"][mask], estimate) < 1e-3 * direct
+
+
+def test_local_differences_blocks_do_not_change_the_result(attractor_demos, monkeypatch):
+    d = attractor_demos
+    whole = step1.local_nullspace_targets(d["X"], d["U"], rank=1)
+    monkeypatch.setattr(step1, "_NEIGHBOUR_BLOCK", 37)
+    np.testing.assert_array_equal(step1.local_nullspace_targets(d["X"], d["U"], rank=1), whole)
+
+
+def test_exact_start_skips_restarts(attractor_demos, monkeypatch):
+    # When a deterministic start fits exactly, the perturbed starts never run.
+    d = attractor_demos
+    calls = []
+    original = step1._Subproblem.run
+
+    def counting_run(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(step1._Subproblem, "run", counting_run)
+    mask = d["groups"] == 0
+    # A linear policy under a constant constraint: ns is exactly linear in x.
+    est = NullspaceComponentRegressor(LinearFeatures(), n_restarts=8, random_state=0)
+    est.fit(d["X"][mask], d["U"][mask])
+    assert est.training_error_[0] < 1e-20
+    assert len(calls) <= 2  # direct + one local-differences start (d = 2)
