@@ -155,11 +155,12 @@ def evaluate(data, *, step1_params=None, cv_alpha=False, repeats=3, seed=0):
         warnings.simplefilter("always", ConvergenceWarning)
         t1, step1 = _median_time(lambda: step1.fit(X, U, g), repeats)
     V = step1.predict(X, g)
-    alpha = 1e-6  # ConstraintConsistentPolicy's default
+    alpha = ConstraintConsistentPolicy().alpha  # the default ("gcv")
     if cv_alpha:
         alpha, _ = select_step2_alpha(X, V, data["trajectory"][tr])
     step2 = ConstraintConsistentPolicy(RBFFeatures(100, centers="grid"), alpha=alpha)
     t2, step2 = _median_time(lambda: step2.fit(X, V), repeats)
+    alpha = step2.alpha_  # the penalty actually used
 
     Xt, gt = data["X"][te], data["groups"][te]
     ns_pred, pi_pred = step1.predict(Xt, gt), step2.predict(Xt)
