@@ -134,12 +134,86 @@ def main(argv=None):
     p_rep.add_argument("--n-jobs", type=int, default=2, help="joblib workers over trials")
     p_rep.add_argument("--out", default="benchmarks/results", help="output directory")
     p_rep.add_argument("--seed", type=int, default=0, help="master seed")
+    p_fit = sub.add_parser("fit", help="learn the policy from a CSV of demonstrations")
+    p_fit.add_argument("data", help="CSV file, one row per sample")
+    p_fit.add_argument("--state", required=True, help="comma-separated state columns")
+    p_fit.add_argument("--action", required=True, help="comma-separated action columns")
+    p_fit.add_argument("--group", required=True, help="task-space label column")
+    p_fit.add_argument("--rbf", type=int, default=36, help="RBFs per task space (step 1)")
+    p_fit.add_argument("--policy-rbf", type=int, default=100, help="RBFs of the policy")
+    p_fit.add_argument("--n-jobs", type=int, default=None)
+    p_fit.add_argument("--seed", type=int, default=0)
+    p_fit.add_argument("-o", "--output", required=True, help="model file to write (joblib)")
+    p_pred = sub.add_parser("predict", help="apply a fitted model to the states of a CSV")
+    p_pred.add_argument("model", help="model file written by 'fit'")
+    p_pred.add_argument("data", help="CSV file with the model's state columns")
+    p_pred.add_argument("--group", default=None,
+                        help="task-space label column: also predict nullspace components")
+    p_pred.add_argument("-o", "--output", required=True, help="CSV file to write")
     args = parser.parse_args(argv)
+    if args.command == "fit":
+        return fit_csv(args)
+    if args.command == "predict":
+        return predict_csv(args)
     if args.command == "demo":
         demo(seed=args.seed, n_jobs=args.n_jobs)
     elif args.command == "reproduce":
         return reproduce(args.experiment, n_trials=args.trials, n_jobs=args.n_jobs,
                          out=args.out, master_seed=args.seed)
+    return 0
+
+
+def _columns(text):
+    return [name.strip() for name in text.split(",") if name.strip()]
+
+
+def _read(path, columns):
+    import pandas as pd
+
+    frame = pd.read_csv(path)
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise SystemExit(f"{path}: no column(s) {missing}; it has {list(frame.columns)}")
+    return frame
+
+
+def fit_csv(args):
+    """``fit``: learn a TwoStepNullspaceLearner from a CSV and save it."""
+    import joblib
+
+    state, action = _columns(args.state), _columns(args.action)
+    frame = _read(args.data, state + action + [args.group])
+    learner = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(RBFFeatures(args.rbf), n_jobs=args.n_jobs,
+                                    random_state=args.seed),
+        ConstraintConsistentPolicy(RBFFeatures(args.policy_rbf, random_state=args.seed)),
+    )
+    X, U, groups = frame[state], frame[action].to_numpy(), frame[args.group].to_numpy()
+    learner.fit(X, U, groups)
+    joblib.dump({"model": learner, "state": state, "action": action}, args.output)
+    print(f"fitted on {len(frame)} samples in task spaces {learner.groups_.tolist()}")
+    for label, e1 in zip(learner.groups_, learner.nullspace_.training_error_):
+        print(f"  {label}: training E1 {e1:.3e}")
+    print(f"consistency score (1 is perfect): {learner.score(X, U, groups):.6f}")
+    print(f"wrote {args.output}")
+    return 0
+
+
+def predict_csv(args):
+    """``predict``: write the learnt policy (and nullspace parts) for a CSV's states."""
+    import joblib
+    import pandas as pd
+
+    saved = joblib.load(args.model)
+    learner, state, action = saved["model"], saved["state"], saved["action"]
+    frame = _read(args.data, state + ([args.group] if args.group else []))
+    X = frame[state]
+    out = pd.DataFrame(learner.predict(X), columns=[f"pi_{a}" for a in action])
+    if args.group:
+        ns = learner.predict_nullspace(X, frame[args.group].to_numpy())
+        out[[f"ns_{a}" for a in action]] = ns
+    out.to_csv(args.output, index=False)
+    print(f"wrote {len(out)} rows to {args.output}")
     return 0
 
 
