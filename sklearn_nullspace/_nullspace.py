@@ -75,6 +75,9 @@ _MIN_WEIGHT = 1e-6
 _RCOND = 1e-10
 # Samples per block in the local-differences estimate.
 _NEIGHBOUR_BLOCK = 8192
+# LM iterations every start gets before the best are continued (robustness
+# benchmark: 15 kept the quality of 30 at 75 % of the time; 8 lost some).
+_SCREEN_ITER = 15
 
 
 def local_nullspace_targets(X, U, rank, n_neighbors=30):
@@ -413,7 +416,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         for problems where no deterministic start reached the zero-residual
         basin (nothing can beat an exact fit, so they would be wasted).
         """
-        screen_iter = min(30, self.max_iter)
+        screen_iter = min(_SCREEN_ITER, self.max_iter)
         parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
 
         def screen(jobs):
