@@ -38,6 +38,7 @@ from sklearn.exceptions import ConvergenceWarning
 from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import ConstraintConsistentPolicy, NullspaceComponentRegressor, RBFFeatures
+from sklearn_nullspace._nullspace import _SCREEN_ITER
 from sklearn_nullspace.experiments.toy import select_step2_alpha
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
@@ -340,8 +341,9 @@ def _markdown(rows, repeats):
         "projections N and is normalised by var(pi).",
         f"- Step-1 variants: 'default' runs {_n_starts()} starts per group (the direct "
         f"fit, the local-differences estimate, {_n_starts() - 2} perturbations), "
-        "screens them for 30 LM "
-        "iterations and continues the best quarter; 'one start' variants run a "
+        f"screens them for {_SCREEN_ITER} LM iterations (the perturbed ones only when "
+        "no deterministic start fits exactly) and continues the best quarter; "
+        "'one start' variants run a "
         "single start per group (`n_restarts=0` and `init='differences'` or "
         "`init='direct'`, the latter being the toolbox's protocol).",
         "- 'step-2 ridge by CV': alpha chosen from (1e-6, 1e-8, 1e-10, 1e-12, 0) by "
