@@ -10,7 +10,7 @@ from sklearn_nullspace._policy import ConstraintConsistentPolicy
 from sklearn_nullspace._validation import check_groups, check_targets
 from sklearn_nullspace.metrics import total_variance
 
-__all__ = ["TwoStepNullspaceLearner"]
+__all__ = ["TwoStepNullspaceLearner", "select_policy_alpha"]
 
 
 class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -29,6 +29,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Step-1 estimator; ``None`` means ``NullspaceComponentRegressor()``.
     policy : estimator or None, default=None
         Step-2 estimator; ``None`` means ``ConstraintConsistentPolicy()``.
+    policy_alphas : sequence of float or None, default=None
+        If given, the step-2 ridge ``alpha`` is chosen among these by
+        leave-one-task-space-out consistency (:func:`select_policy_alpha`):
+        the one policy learnt without a task space that best predicts that
+        task space's nullspace motion. Unlike a consistency fit on seen data,
+        this measures what the ridge is for -- the parts of the policy hidden
+        by every seen constraint, which an unseen constraint reveals. Needs
+        two or more task spaces.
 
     Attributes
     ----------
@@ -36,6 +44,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Fitted step-1 estimator.
     policy_ : ConstraintConsistentPolicy
         Fitted step-2 estimator.
+    policy_alpha_errors_ : ndarray of shape (n_alphas,)
+        Leave-one-task-space-out error of each of ``policy_alphas`` (only
+        when ``policy_alphas`` is given).
     groups_ : ndarray of shape (n_groups,)
         Group labels seen in fit.
     n_features_in_ : int
@@ -77,11 +88,13 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
     _parameter_constraints = {
         "nullspace": [HasMethods(["fit", "predict"]), None],
         "policy": [HasMethods(["fit", "predict"]), None],
+        "policy_alphas": ["array-like", None],
     }
 
-    def __init__(self, nullspace=None, policy=None):
+    def __init__(self, nullspace=None, policy=None, *, policy_alphas=None):
         self.nullspace = nullspace
         self.policy = policy
+        self.policy_alphas = policy_alphas
 
     def _make_nullspace(self):
         return clone(self.nullspace) if self.nullspace is not None else NullspaceComponentRegressor()
@@ -110,6 +123,12 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         self.groups_ = self.nullspace_.groups_
         V = self.nullspace_.predict(X, groups=groups)
         policy = clone(self.policy) if self.policy is not None else ConstraintConsistentPolicy()
+        if self.policy_alphas is not None:
+            U = np.asarray(Y, dtype=np.float64).reshape(V.shape)
+            alpha, self.policy_alpha_errors_ = select_policy_alpha(
+                policy, X, U, V, groups, self.policy_alphas
+            )
+            policy.set_params(alpha=alpha)
         self.policy_ = policy.fit(X, V)
         return self
 
@@ -233,3 +252,60 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.regressor_tags.poor_score = True  # score() is consistency, not R^2
         return tags
+
+
+def select_policy_alpha(policy, X, U, V, groups, alphas):
+    """Choose step 2's ridge by leave-one-task-space-out consistency.
+
+    For each task space ``k`` and each ``alpha``, a clone of ``policy`` is
+    fitted on the step-1 outputs ``V`` of the other task spaces and scored on
+    task space ``k``'s own samples by ``(v_hat . (u - pi(x)))^2``, with
+    ``v_hat`` the direction of task space ``k``'s step-1 output: the
+    component of the observed action along its nullspace direction must
+    match the policy's (DESIGN 2.4). No ground truth is used.
+
+    Parameters
+    ----------
+    policy : ConstraintConsistentPolicy
+        Template step-2 estimator (cloned, ``alpha`` set per candidate).
+    X : ndarray of shape (n_samples, n_features)
+        States.
+    U : ndarray of shape (n_samples, d)
+        Observed actions.
+    V : ndarray of shape (n_samples, d)
+        Step-1 outputs (nullspace components) for each sample's task space.
+    groups : ndarray of shape (n_samples,)
+        Task-space labels; at least two distinct.
+    alphas : sequence of float
+        Candidate ridge penalties.
+
+    Returns
+    -------
+    alpha : float
+        The candidate with the lowest mean error.
+    errors : ndarray of shape (n_alphas,)
+        Mean over held-out task spaces of the error normalised by the total
+        variance of that task space's actions.
+    """
+    X, U, V = (np.asarray(a, dtype=np.float64) for a in (X, U, V))
+    labels = np.unique(groups)
+    if len(labels) < 2:
+        raise ValueError(
+            "policy_alphas needs two or more task spaces to hold one out; got "
+            f"{len(labels)}."
+        )
+    alphas = np.asarray(alphas, dtype=np.float64).ravel()
+    if alphas.size == 0 or np.any(alphas < 0) or not np.all(np.isfinite(alphas)):
+        raise ValueError(f"policy_alphas must be non-negative finite floats, got {alphas}.")
+    norms = np.linalg.norm(V, axis=1)
+    directions = V / np.where(norms > 0, norms, 1.0)[:, None]
+    errors = np.zeros(len(alphas))
+    for label in labels:
+        held = groups == label
+        total = total_variance(U[held])
+        for i, alpha in enumerate(alphas):
+            fitted = clone(policy).set_params(alpha=alpha).fit(X[~held], V[~held])
+            pi = np.asarray(fitted.predict(X[held])).reshape(-1, U.shape[1])
+            sq = np.einsum("ij,ij->i", directions[held], U[held] - pi) ** 2
+            errors[i] += sq.mean() / max(total, np.finfo(float).tiny) / len(labels)
+    return float(alphas[int(np.argmin(errors))]), errors

@@ -30,8 +30,8 @@ def test_planar_files_appear(planar_run):
 def test_planar_trials_are_finite_and_novel_beats_direct(planar_run):
     out, _ = planar_run
     df = pd.read_csv(out / "planar_trials.csv")
-    assert len(df) == 2 * 2  # 2 trials x (direct, novel_36)
-    assert set(df.method) == {"direct", "novel_36"}
+    assert len(df) == 2 * 3  # 2 trials x (direct, novel_36, novel_36_cv)
+    assert set(df.method) == {"direct", "novel_36", "novel_36_cv"}
     metrics = ([f"E_ns_{s}" for s in planar.SEEN_TASK_SPACES]
                + [f"E1_{s}" for s in planar.SEEN_TASK_SPACES]
                + ["nUPE", "nCPE"] + [f"nCPE_{s}" for s in planar.UNSEEN_TASK_SPACES])

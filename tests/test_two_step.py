@@ -12,6 +12,7 @@ from sklearn_nullspace import (
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
+from conftest import make_attractor_demos
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -115,3 +116,29 @@ def test_convergence_warning_on_iteration_limit(attractor_demos):
         NullspaceComponentRegressor(
             RBFFeatures(16, centers="grid"), max_iter=2, tol=0.0, n_restarts=0, random_state=0
         ).fit(d["X"], d["U"], d["groups"])
+
+
+def test_policy_alphas_selected_by_held_out_task_spaces():
+    # Three task spaces: any two of them identify the linear policy, so the
+    # held-out one is predicted well unless the ridge crushes the policy.
+    d = make_attractor_demos(angles=(0.3, 1.4, 2.4))
+    alphas = [1e-10, 1e-4, 1e3]
+    est = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(RBFFeatures(16, centers="grid"), random_state=0),
+        ConstraintConsistentPolicy(RBFFeatures(16, centers="grid")),
+        policy_alphas=alphas,
+    ).fit(d["X"], d["U"], d["groups"])
+    errors = est.policy_alpha_errors_
+    assert errors.shape == (3,) and errors[2] > 1e3 * errors.min()
+    assert est.policy_.alpha == alphas[int(np.argmin(errors))] == 1e-10
+
+
+def test_policy_alphas_need_two_task_spaces(attractor_demos):
+    d = attractor_demos
+    one = d["groups"] == 0
+    est = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(RBFFeatures(16, centers="grid"), random_state=0),
+        policy_alphas=[1e-6],
+    )
+    with pytest.raises(ValueError, match="two or more task spaces"):
+        est.fit(d["X"][one], d["U"][one], d["groups"][one])

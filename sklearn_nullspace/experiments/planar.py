@@ -40,6 +40,7 @@ import time
 import warnings
 
 import numpy as np
+from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Ridge
 from sklearn.model_selection import train_test_split
@@ -51,6 +52,7 @@ from sklearn_nullspace import (
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
+from sklearn_nullspace._two_step import select_policy_alpha
 from sklearn_nullspace.control import rollout
 from sklearn_nullspace.datasets import PlanarArm, make_planar_arm
 from sklearn_nullspace.experiments._common import (
@@ -91,8 +93,13 @@ SPACE_NAMES = {"xy": "x, y", "x_theta": "x, theta", "y_theta": "y, theta",
 METHOD_NAMES = {
     "direct": "Direct",
     "novel": "Novel (ours, paper's settings)",
+    "novel_cv": "Novel (paper's settings), step-2 ridge by task-space CV",
     "novel_36": "Novel (36 RBFs per task space)",
+    "novel_36_cv": "Novel (36 RBFs), step-2 ridge by task-space CV",
 }
+# Candidate step-2 ridges for the leave-one-task-space-out selection
+# (sklearn_nullspace.select_policy_alpha; no ground truth).
+CV_ALPHAS = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 NOVEL_VARIANTS = ("novel", "novel_36")
 N_RBF = 100  # the paper's 100 k-means RBFs
 N_RBF_36 = 36  # our step-1 default (benchmarks/results/step1_robustness.md)
@@ -263,6 +270,18 @@ def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories
                         f"converged_{g}": bool(ok)})
         rows.append(row)
         models[variant] = learner
+        # Same step 1, step 2's ridge chosen by holding out each task space.
+        start = time.perf_counter()
+        V = step1.predict(X, groups)
+        alpha, _ = select_policy_alpha(learner.policy_, X, U, V, groups, CV_ALPHAS)
+        policy = clone(learner.policy_).set_params(alpha=alpha).fit(X, V)
+        seconds_cv = seconds + time.perf_counter() - start
+        pi_pred = policy.predict(Xt)
+        row = dict(row, method=f"{variant}_cv", alpha=alpha, fit_seconds=seconds_cv,
+                   nUPE=unconstrained_policy_error(pi_t, pi_pred),
+                   nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
+        _unseen_metrics(row, policy, unseen)
+        rows.append(row)
     if return_models:
         return rows, models
     return rows
