@@ -11,7 +11,7 @@ which task space each sample was recorded in, this package learns ``pi``
 from sklearn_nullspace._basis import LinearFeatures, RBFFeatures
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
 from sklearn_nullspace._policy import ConstraintConsistentPolicy
-from sklearn_nullspace._two_step import TwoStepNullspaceLearner
+from sklearn_nullspace._two_step import TwoStepNullspaceLearner, select_policy_alpha
 
 __version__ = "0.1.0"
 
@@ -22,4 +22,5 @@ __all__ = [
     "RBFFeatures",
     "TwoStepNullspaceLearner",
     "__version__",
+    "select_policy_alpha",
 ]

@@ -52,7 +52,7 @@ from sklearn_nullspace import (
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
-from sklearn_nullspace._two_step import select_policy_alpha
+from sklearn_nullspace import select_policy_alpha
 from sklearn_nullspace.control import rollout
 from sklearn_nullspace.datasets import PlanarArm, make_planar_arm
 from sklearn_nullspace.experiments._common import (
