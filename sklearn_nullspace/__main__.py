@@ -36,6 +36,10 @@ from sklearn_nullspace.metrics import (
 )
 
 
+# Candidate step-2 ridges for the leave-one-task-space-out selection.
+POLICY_ALPHAS = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
+
+
 def _demo_problems(seed):
     """(name, dataset, step-1 basis, step-2 basis) for each demo plant."""
     toy = make_toy(policy="linear", random_state=seed)
@@ -71,9 +75,13 @@ def evaluate_methods(data, step1_basis, step2_basis, *, seed=0, n_jobs=None):
         np.arange(len(data.X)), test_size=0.1, random_state=seed
     )
     X, U, groups = data.X, data.U, data.groups
+    # With three or more task spaces, step 2's ridge is chosen by holding out
+    # each task space in turn (with two, one left is too few to tell).
+    alphas = POLICY_ALPHAS if len(np.unique(groups[idx_train])) >= 3 else None
     learner = TwoStepNullspaceLearner(
         NullspaceComponentRegressor(step1_basis, n_jobs=n_jobs, random_state=seed),
         ConstraintConsistentPolicy(step2_basis, random_state=seed),
+        policy_alphas=alphas,
     )
     direct = make_pipeline(RBFFeatures(step2_basis.n_centers, centers=step2_basis.centers,
                                        random_state=seed), Ridge(alpha=1e-8))
@@ -183,12 +191,13 @@ def fit_csv(args):
 
     state, action = _columns(args.state), _columns(args.action)
     frame = _read(args.data, state + action + [args.group])
+    X, U, groups = frame[state], frame[action].to_numpy(), frame[args.group].to_numpy()
     learner = TwoStepNullspaceLearner(
         NullspaceComponentRegressor(RBFFeatures(args.rbf), n_jobs=args.n_jobs,
                                     random_state=args.seed),
         ConstraintConsistentPolicy(RBFFeatures(args.policy_rbf, random_state=args.seed)),
+        policy_alphas=POLICY_ALPHAS if len(np.unique(groups)) >= 3 else None,
     )
-    X, U, groups = frame[state], frame[action].to_numpy(), frame[args.group].to_numpy()
     learner.fit(X, U, groups)
     joblib.dump({"model": learner, "state": state, "action": action}, args.output)
     print(f"fitted on {len(frame)} samples in task spaces {learner.groups_.tolist()}")
