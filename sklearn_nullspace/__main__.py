@@ -8,9 +8,11 @@ paper eq. 4) on 90 % of the samples, and prints their errors on the held-out
 
 ``reproduce toy [--trials N] [--n-jobs J] [--out DIR]`` reproduces the
 paper's toy experiment (Tables I and II, Fig. 4), ``reproduce planar`` its
-planar 3-link arm experiment (Tables III-V, Fig. 5); each writes CSV,
-markdown and PNG files into ``DIR`` (default ``benchmarks/results``); see
-:mod:`sklearn_nullspace.experiments`.
+planar 3-link arm experiment (Tables III-V, Fig. 5), ``reproduce kuka`` its
+7-DOF KUKA LWR experiment (Tables VI and VII); each writes CSV, markdown and
+(toy, planar) PNG files into ``DIR`` (default ``benchmarks/results``); see
+:mod:`sklearn_nullspace.experiments`. ``--trials`` defaults to the paper's
+count: 50, and 20 for the KUKA arm.
 """
 
 import argparse
@@ -135,10 +137,10 @@ def main(argv=None):
     p_demo.add_argument("--seed", type=int, default=0)
     p_demo.add_argument("--n-jobs", type=int, default=None)
     p_rep = sub.add_parser("reproduce", help="reproduce a paper experiment (needs matplotlib)")
-    p_rep.add_argument("experiment", choices=["toy", "planar"],
-                       help="which experiment (kuka to follow)")
-    p_rep.add_argument("--trials", type=int, default=50,
-                       help="trials per setting of the tables (paper: 50)")
+    p_rep.add_argument("experiment", choices=["toy", "planar", "kuka"],
+                       help="which experiment")
+    p_rep.add_argument("--trials", type=int, default=None,
+                       help="trials per setting of the tables (paper: 50; kuka 20)")
     p_rep.add_argument("--n-jobs", type=int, default=2, help="joblib workers over trials")
     p_rep.add_argument("--out", default="benchmarks/results", help="output directory")
     p_rep.add_argument("--seed", type=int, default=0, help="master seed")
@@ -226,15 +228,16 @@ def predict_csv(args):
     return 0
 
 
-def reproduce(experiment, *, n_trials=50, n_jobs=2, out="benchmarks/results", master_seed=0):
+def reproduce(experiment, *, n_trials=None, n_jobs=2, out="benchmarks/results", master_seed=0):
     """Run one of :data:`sklearn_nullspace.experiments.EXPERIMENTS` and list its files.
 
     Parameters
     ----------
     experiment : str
         Experiment name, e.g. ``"toy"`` or ``"planar"``.
-    n_trials : int, default=50
-        Trials per setting.
+    n_trials : int, default=None
+        Trials per setting; ``None`` means the experiment's default (the
+        paper's count).
     n_jobs : int, default=2
         joblib workers over trials.
     out : str, default="benchmarks/results"
@@ -250,8 +253,8 @@ def reproduce(experiment, *, n_trials=50, n_jobs=2, out="benchmarks/results", ma
     # Imported here so that ``demo`` does not load the experiment modules.
     from sklearn_nullspace.experiments import EXPERIMENTS
 
-    paths = EXPERIMENTS[experiment](n_trials=n_trials, n_jobs=n_jobs, out=out,
-                                    master_seed=master_seed)
+    kwargs = {} if n_trials is None else {"n_trials": n_trials}
+    paths = EXPERIMENTS[experiment](n_jobs=n_jobs, out=out, master_seed=master_seed, **kwargs)
     wall = paths.pop("wall_seconds", None)
     for path in paths.values():
         print(path)

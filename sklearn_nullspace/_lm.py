@@ -232,13 +232,14 @@ def levenberg_marquardt_e1(
     *,
     weights=None,
     penalty=None,
+    center=None,
     eps2=0.0,
     max_iter=200,
     tol=1e-10,
     lam0=None,
     chunk_size=CHUNK_SIZE,
 ):
-    """Minimise ``sum_n w_n r_n^2 + sum_ij penalty_j C_ij^2`` over ``C``.
+    """Minimise ``sum_n w_n r_n^2 + sum_ij penalty_j (C_ij - center_ij)^2`` over ``C``.
 
     The model is ``v_n = C q_n`` with orthonormal features ``q_n`` (rows of
     ``Q``). Damping is ``lambda I`` with Nielsen's update of ``lambda``.
@@ -255,6 +256,8 @@ def levenberg_marquardt_e1(
         Sample weights.
     penalty : ndarray of shape (rank,), default=None
         Per-feature ridge penalty on the coefficients.
+    center : ndarray of shape (d, rank), default=None
+        Coefficients the penalty pulls towards; ``None`` means zero.
     eps2 : float, default=0.0
         Squared smoothing scale of the residual at ``v = 0``.
     max_iter : int, default=200
@@ -282,10 +285,15 @@ def levenberg_marquardt_e1(
     scale = float(np.einsum("ij,ij->", U, U) if weights is None else weights @ (U * U).sum(1))
     tiny = 1e-30 * max(scale, np.finfo(float).tiny)
 
+    center_flat = np.zeros(n_params) if center is None else np.asarray(center, float).ravel()
+
+    def penalty_value(C):
+        return float(pen_flat @ ((C.ravel() - center_flat) ** 2))
+
     C = np.array(C0, dtype=float)
     V = Q @ C.T
     e1 = e1_value(V, U, eps2, weights)
-    objective = e1 + float(pen_flat @ (C.ravel() ** 2))
+    objective = e1 + penalty_value(C)
     lam = lam0
     nu = 2.0
     history = []
@@ -294,7 +302,7 @@ def levenberg_marquardt_e1(
             return LMResult(C, e1, objective, n_iter - 1, True, "objective is zero", lam)
         r, G = e1_residuals(V, U, eps2)
         H = khatri_rao_gram(G, Q, weights, chunk_size=chunk_size)
-        grad = khatri_rao_rhs(G, Q, r, weights).ravel() + pen_flat * C.ravel()
+        grad = khatri_rao_rhs(G, Q, r, weights).ravel() + pen_flat * (C.ravel() - center_flat)
         H[np.diag_indices(n_params)] += pen_flat
         col_norms = np.sqrt(np.clip(np.diag(H), 0.0, None))
         cosine = np.abs(grad) / (col_norms * np.sqrt(objective) + tiny)
@@ -307,7 +315,7 @@ def levenberg_marquardt_e1(
             C_new = C + step.reshape(d, rank)
             V_new = Q @ C_new.T
             e1_new = e1_value(V_new, U, eps2, weights)
-            objective_new = e1_new + float(pen_flat @ (C_new.ravel() ** 2))
+            objective_new = e1_new + penalty_value(C_new)
             # Reduction predicted by the quadratic model ||r + J step||^2 + pen.
             predicted = -(2.0 * step @ grad + step @ (H @ step))
             actual = objective - objective_new

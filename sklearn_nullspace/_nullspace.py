@@ -78,6 +78,8 @@ _NEIGHBOUR_BLOCK = 8192
 # LM iterations every start gets before the best are continued (robustness
 # benchmark: 15 kept the quality of 30 at 75 % of the time; 8 lost some).
 _SCREEN_ITER = 15
+# Relative tolerance of the intermediate stages of the anchored continuation.
+_STAGE_TOL = 1e-4
 
 
 def local_nullspace_targets(X, U, rank, n_neighbors=30):
@@ -137,7 +139,9 @@ class _Subproblem:
         self.basis = Orthonormal(features, weights, rcond=rcond)
         self.U = U
         self.weights = weights
-        self.penalty = alpha / self.basis.svals**2 if alpha > 0 else None
+        self.ridge = alpha / self.basis.svals**2 if alpha > 0 else np.zeros(self.basis.rank)
+        self.penalty = self.ridge if alpha > 0 else None
+        self.center = None
         w = np.ones(len(U)) if weights is None else weights
         self.scale = float(w @ (U * U).sum(axis=1))
         mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
@@ -156,6 +160,29 @@ class _Subproblem:
         with threadpool_limits(limits=1, user_api="blas"):
             return self._run(C0, max_iter, tol, lam0)
 
+    def run_anchored(self, anchor, max_iter, tol):
+        """Continuation from the direct fit down to the anchor weight ``anchor``.
+
+        Each stage minimises ``E1 + mu sum_n w_n ||v_n - v_direct(x_n)||^2``
+        (in orthonormal coordinates the second term is ``mu ||C - C_direct||^2``)
+        from the previous stage's solution, with ``mu`` falling from 1 by
+        factors of sqrt(10) to ``anchor``; ``max_iter`` applies per stage.
+        """
+        direct = self.least_squares(self.U)
+        path = _anchor_path(anchor)
+        C, n_iter, converged = direct, 0, True
+        with threadpool_limits(limits=1, user_api="blas"):
+            for stage, mu in enumerate(path):
+                # ridge C^2 + mu (C - D)^2 = (ridge + mu) (C - mu D / (ridge + mu))^2 + const
+                self.penalty = self.ridge + mu
+                self.center = direct * (mu / self.penalty)
+                # Intermediate stages only need to land in the right basin.
+                stage_tol = tol if stage == len(path) - 1 else max(tol, _STAGE_TOL)
+                res = self._run(C, max_iter, stage_tol, None)
+                C, n_iter, converged = res.coef, n_iter + res.n_iter, converged and res.converged
+        res.n_iter, res.converged = n_iter, converged
+        return res
+
     def _run(self, C0, max_iter, tol, lam0):
         return levenberg_marquardt_e1(
             self.basis.Q,
@@ -163,6 +190,7 @@ class _Subproblem:
             C0,
             weights=self.weights,
             penalty=self.penalty,
+            center=self.center,
             eps2=self.eps2,
             max_iter=max_iter,
             tol=tol,
@@ -226,6 +254,25 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         problem kind at about 60 % of the cost.
     alpha : float, default=0.0
         Ridge penalty ``alpha * ||W||^2``.
+    anchor : float, default=0.0
+        Weight ``mu`` of a penalty ``mu * sum_n ||v(x_n) - v_direct(x_n)||^2``
+        that keeps ``v`` near the direct (least-squares) fit of the actions;
+        dimensionless, since both terms are sums of squared actions. 0 (the
+        paper's method) minimises E1 alone. Use it when the nullspace has
+        more than one dimension: then every ``P_S ns`` with ``S`` a subspace
+        of the nullspace is an exact zero of E1 too, and E1 alone lets ``v``
+        shrink into such subspaces (7-DOF arm: E_ns 4 instead of 0.03). The
+        largest consistent component -- ``ns`` itself -- is the one closest to
+        ``u``, which the penalty selects. With ``anchor > 0`` the fit is a
+        continuation from the direct fit, ``mu = 1, 10^-0.5, ...`` down to
+        ``anchor``; ``init`` and ``n_restarts`` are then not used. The
+        penalty biases ``v`` towards the task part of the direct fit by about
+        ``mu`` (E_ns ~ ``mu^2`` where the model can represent ``ns``), so
+        smaller is better until E1's shrinking directions take over; where
+        that happens depends on the data (KUKA LWR: 0.03;
+        ``benchmarks/results/kuka_anchor_sweep.md``). No ground-truth-free
+        rule we tried picks it reliably: choose it on simulated data like
+        yours.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10
@@ -289,6 +336,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         "init": [StrOptions({"auto", "direct", "differences"})],
         "n_restarts": [Interval(numbers.Integral, 0, None, closed="left")],
         "alpha": [Interval(numbers.Real, 0, None, closed="left")],
+        "anchor": [Interval(numbers.Real, 0, None, closed="left")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
         "tol": [Interval(numbers.Real, 0, None, closed="left")],
         "n_jobs": [numbers.Integral, None],
@@ -305,6 +353,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         init="auto",
         n_restarts=4,
         alpha=0.0,
+        anchor=0.0,
         max_iter=300,
         tol=1e-10,
         n_jobs=None,
@@ -317,6 +366,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.init = init
         self.n_restarts = n_restarts
         self.alpha = alpha
+        self.anchor = anchor
         self.max_iter = max_iter
         self.tol = tol
         self.n_jobs = n_jobs
@@ -354,7 +404,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             mask = groups == label
             Xg, Ug = X[mask], U[mask]
             _check_group_data(label, Xg, Ug, self.model)
-            targets = self._initial_targets(Xg, Ug)
+            targets = [Ug] if self._anchored() else self._initial_targets(Xg, Ug)
             if self.model == "parametric":
                 basis = clone(self.basis) if self.basis is not None else RBFFeatures()
                 _seed_basis(basis, basis_seed)
@@ -382,10 +432,19 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                     problems.append((sub, [T[keep] for T in targets]))
                     owners.append((label, m))
 
-        starts = [self._starts(sub, targets, rng) for sub, targets in problems]
-        results = self._run_starts([p for p, _ in problems], starts)
+        if self._anchored():
+            results = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
+                delayed(sub.run_anchored)(self.anchor, self.max_iter, self.tol)
+                for sub, _ in problems
+            )
+        else:
+            starts = [self._starts(sub, targets, rng) for sub, targets in problems]
+            results = self._run_starts([p for p, _ in problems], starts)
         self._store(X, U, groups, problems, owners, results, locals_)
         return self
+
+    def _anchored(self):
+        return self.anchor > 0
 
     def _initial_targets(self, Xg, Ug):
         """Targets whose least-squares fits are the deterministic starts."""
@@ -567,6 +626,13 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         tags = super().__sklearn_tags__()
         tags.regressor_tags.poor_score = True  # score() is 1 - E1, not R^2
         return tags
+
+
+def _anchor_path(anchor):
+    """Anchor weights of the continuation: 1, 10^-0.5, ... then ``anchor``."""
+    # Stages closer than a factor 10^0.25 to ``anchor`` would repeat the last.
+    path = [mu for mu in 10.0 ** (-0.5 * np.arange(40)) if mu > anchor * 10**0.25]
+    return path + [anchor]
 
 
 def _check_group_data(label, Xg, Ug, model):

@@ -107,3 +107,32 @@ def test_lm_reports_iteration_limit():
     U = rng.normal(size=(100, 2))
     res = levenberg_marquardt_e1(F, U, (F.T @ U).T, max_iter=2, tol=0.0)
     assert not res.converged and res.n_iter == 2
+
+
+def test_lm_centred_penalty_solution_is_stationary():
+    # E1 + sum_j pen_j (C_ij - center_ij)^2: at the returned C its gradient
+    # (by central differences of the objective) vanishes.
+    rng = np.random.default_rng(5)
+    Q = np.linalg.qr(rng.normal(size=(200, 6)))[0] * np.sqrt(200)
+    C_true = rng.normal(size=(3, 6))
+    U = Q @ C_true.T + 0.3 * rng.normal(size=(200, 3))
+    center = C_true + 0.2 * rng.normal(size=(3, 6))
+    pen = np.full(6, 30.0)
+    start = center + 0.5 * rng.normal(size=center.shape)
+    res = levenberg_marquardt_e1(Q, U, start, penalty=pen, center=center, max_iter=500)
+
+    def objective(C):
+        return e1_value(Q @ C.T, U, 0.0) + float((pen * (C - center) ** 2).sum())
+
+    def fd_gradient(C, h=1e-6):
+        grad = np.zeros_like(C)
+        for idx in np.ndindex(C.shape):
+            step = np.zeros_like(C)
+            step[idx] = h
+            grad[idx] = (objective(C + step) - objective(C - step)) / (2 * h)
+        return grad
+
+    assert np.abs(fd_gradient(res.coef)).max() < 1e-4 * np.abs(fd_gradient(start)).max()
+    # ... and the penalty pulled it off the unpenalised optimum's E1.
+    assert np.isclose(res.objective, objective(res.coef))
+    assert res.objective - res.e1 > 1e-6

@@ -41,3 +41,36 @@ def test_exact_start_skips_restarts(attractor_demos, monkeypatch):
     est.fit(d["X"][mask], d["U"][mask])
     assert est.training_error_[0] < 1e-20
     assert len(calls) <= 2  # direct + one local-differences start (d = 2)
+
+
+def _two_dimensional_nullspace_demos(seed, n_traj=40, n_steps=20):
+    """x in R^3, one fixed 1-D constraint: the nullspace has 2 dimensions."""
+    rng = np.random.default_rng(seed)
+    a = np.array([1.0, 0.5, -0.3]) / np.linalg.norm([1.0, 0.5, -0.3])
+    N = np.eye(3) - np.outer(a, a)
+    X, U, NS = [], [], []
+    for _ in range(n_traj):
+        x, target = rng.uniform(-1, 1, 3), rng.uniform(-1, 1)
+        for _ in range(n_steps):
+            ns = N @ (-0.1 * x + 0.05)
+            u = a * 0.2 * (target - a @ x) + ns
+            X.append(x.copy())
+            U.append(u)
+            NS.append(ns)
+            x = x + u
+    return np.array(X), np.array(U), np.array(NS)
+
+
+def test_anchor_recovers_multidimensional_nullspace():
+    # Every P_S ns (S a subspace of the 2-D nullspace) is an exact zero of E1;
+    # from the direct start E1 alone ends off ns, the anchored path on it.
+    from sklearn_nullspace import LinearFeatures
+
+    X, U, ns = _two_dimensional_nullspace_demos(2)
+    plain = NullspaceComponentRegressor(LinearFeatures(), init="direct", n_restarts=0).fit(X, U)
+    anchored = NullspaceComponentRegressor(LinearFeatures(), anchor=1e-3).fit(X, U)
+    assert nullspace_error(ns, plain.predict(X)) > 1e-3
+    assert nullspace_error(ns, anchored.predict(X)) < 1e-6
+    # The bias towards the direct fit grows with the anchor weight (~ mu^2).
+    strong = NullspaceComponentRegressor(LinearFeatures(), anchor=0.1).fit(X, U)
+    assert nullspace_error(ns, strong.predict(X)) > 100 * nullspace_error(ns, anchored.predict(X))

@@ -1,0 +1,564 @@
+"""The paper's 7-DOF KUKA LWR-III experiment (section IV-C): Tables VI and VII.
+
+In each of ``n_trials`` trials per policy ``p`` (the potential
+``Phi = sum |q_i|^p``, p = 2.0, 1.8, 1.5) a data set is drawn with
+:func:`make_kuka_lwr` (task spaces ``xyz``, ``xy_thetax``, ``xz_thetax``,
+``yz_thetax``; 250 trajectories x 40 steps in each). A random 10 % of the
+trajectories of each task space is held out; on the rest we fit
+
+- Novel (ours): the two-step learner. Step 1 per task space: 50 k-means
+  RBFs and ``anchor=ANCHOR`` (see below); step 2: 100 k-means RBFs (as in
+  the planar experiment) with the ridge by GCV;
+- Novel, step-2 ridge by task-space CV: the same step 1, step 2's ridge
+  chosen by holding out each task space (:func:`select_policy_alpha`);
+- Direct: the paper's locally weighted linear regression of ``u``
+  (receptive fields ``sigma2 = 0.25``, centres by the paper's ``w >= 0.7``
+  rule; paper eq. 4);
+
+and score the held-out trajectories: Table VI E_ns per task space (for
+Direct its prediction of ``u``, as in the paper), Table VII nUPE and nCPE.
+
+Choices the paper leaves open, and why:
+
+- **Policy gain** ``alpha = ALPHA`` (the data set's default is 0.005). The
+  paper does not give it; with 0.005 the task motion is as large as the
+  nullspace motion and Direct's E_ns is 1.4-2.2, far above the paper's
+  Direct 0.26-0.47. ``ALPHA`` is the gain at which our *Direct* baseline's
+  mean E_ns over the four task spaces matches the paper's Direct mean (0.40;
+  measured on a development data set, ``random_state=0``, which is not one
+  of the trial seeds). The baseline does not involve our method, so this
+  calibrates the protocol, not our results.
+- **Step 1's anchor.** The nullspace here has 4 dimensions, and then E1 (the
+  paper's objective) is zero not only at ``ns`` but at every ``P_S ns`` for
+  ``S`` a subspace of the nullspace: minimised alone, E1 lets ``v`` shrink
+  into such subspaces (E_ns near 4 on the development set). We add the
+  penalty ``anchor * sum ||v - v_direct||^2``, which selects the largest
+  consistent component (see ``NullspaceComponentRegressor(anchor=...)``).
+- **Models.** The paper's locally linear models (``sigma2 = 0.25``) need
+  130-190 local models on these data (the paper: 30-60) and made step 1
+  about 10x slower than 50 RBFs per task space, with worse E_ns on the
+  theta_x task spaces on the development set (least-squares fits of the true
+  ``ns``: 0.35 vs 0.12 on x-y-theta_x). Step 2 uses the planar experiment's
+  100 RBFs for the same reason.
+- **Anchor weight** ``ANCHOR``. Fixed at 0.03 after a development sweep on
+  the development data set (``python -m sklearn_nullspace.experiments.kuka``
+  writes it to ``kuka_anchor_sweep.md``): smaller weights help x-y-z and
+  hurt the theta_x task spaces. The ground-truth-free two-step score over
+  task-space folds (``GridSearchCV`` with ``GroupKFold``) preferred 0.003,
+  which the sweep shows is much worse on the theta_x spaces; so here the
+  weight is *not* chosen by the score, and that is a limitation we report.
+- **Held-out data**: whole trajectories, not random points: in 7-D the
+  neighbours of a point are mostly on its own trajectory, so held-out points
+  would be nearly training points.
+
+Run it with ``python -m sklearn_nullspace reproduce kuka`` or
+``examples/reproduce_kuka.py``.
+"""
+
+import os
+import time
+import warnings
+
+import numpy as np
+from sklearn.base import clone
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.model_selection import GroupShuffleSplit
+
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+    select_policy_alpha,
+)
+from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
+from sklearn_nullspace.datasets import make_kuka_lwr
+from sklearn_nullspace.experiments._common import (
+    mean_sd,
+    paper_cell,
+    run_parallel,
+    trial_seeds,
+    uniform_rows,
+    write_csv,
+)
+from sklearn_nullspace.metrics import (
+    constrained_policy_error,
+    nullspace_error,
+    unconstrained_policy_error,
+)
+
+__all__ = [
+    "ALPHA",
+    "ANCHOR",
+    "PAPER_TABLE_VI",
+    "PAPER_TABLE_VII",
+    "POLICIES",
+    "TASK_SPACES",
+    "LocalLinearDirect",
+    "evaluate_trial",
+    "make_learner",
+    "run",
+    "run_anchor_sweep",
+    "run_tables",
+    "split_trajectories",
+    "write_tables",
+]
+
+POLICIES = (2.0, 1.8, 1.5)
+TASK_SPACES = ("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
+SPACE_NAMES = {"xyz": "x-y-z", "xy_thetax": "x-y-theta_x", "xz_thetax": "x-z-theta_x",
+               "yz_thetax": "y-z-theta_x"}
+METHOD_NAMES = {
+    "direct": "Direct",
+    "novel": "Novel (ours)",
+    "novel_cv": "Novel, step-2 ridge by task-space CV",
+}
+SIGMA2 = 0.25  # the paper's receptive-field variance
+ALPHA = 0.015  # policy gain: see the module docstring
+ANCHOR = 0.03  # step-1 anchor weight: see the module docstring
+STEP1_RBFS = 50
+POLICY_RBFS = 100
+CV_ALPHAS = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
+
+# Towell, Howard & Vijayakumar, IROS 2010, Table VI (E_ns; mean ± s.d. over
+# 20 trials), copied from the paper.
+PAPER_TABLE_VI = {
+    2.0: {"xyz": {"novel": (0.175, 0.021), "direct": (0.400, 0.083)},
+          "xy_thetax": {"novel": (0.313, 0.022), "direct": (0.457, 0.048)},
+          "xz_thetax": {"novel": (0.318, 0.037), "direct": (0.467, 0.059)},
+          "yz_thetax": {"novel": (0.133, 0.023), "direct": (0.263, 0.048)}},
+    1.8: {"xyz": {"novel": (0.200, 0.020), "direct": (0.361, 0.069)},
+          "xy_thetax": {"novel": (0.317, 0.021), "direct": (0.426, 0.040)},
+          "xz_thetax": {"novel": (0.322, 0.030), "direct": (0.422, 0.049)},
+          "yz_thetax": {"novel": (0.161, 0.020), "direct": (0.250, 0.040)}},
+    1.5: {"xyz": {"novel": (0.294, 0.013), "direct": (0.381, 0.048)},
+          "xy_thetax": {"novel": (0.393, 0.022), "direct": (0.452, 0.033)},
+          "xz_thetax": {"novel": (0.422, 0.030), "direct": (0.448, 0.035)},
+          "yz_thetax": {"novel": (0.318, 0.021), "direct": (0.352, 0.031)}},
+}
+
+# Same paper, Table VII (both steps; mean ± s.d. over 20 trials).
+PAPER_TABLE_VII = {
+    2.0: {"novel": {"nUPE": (0.732, 0.049), "nCPE": (0.097, 0.024)},
+          "direct": {"nUPE": (1.008, 0.027), "nCPE": (0.090, 0.007)}},
+    1.8: {"novel": {"nUPE": (0.755, 0.038), "nCPE": (0.091, 0.018)},
+          "direct": {"nUPE": (1.001, 0.024), "nCPE": (0.087, 0.005)}},
+    1.5: {"novel": {"nUPE": (0.870, 0.043), "nCPE": (0.097, 0.009)},
+          "direct": {"nUPE": (1.006, 0.019), "nCPE": (0.093, 0.003)}},
+}
+
+
+class LocalLinearDirect:
+    """Direct baseline: locally weighted linear least squares of ``u`` on ``x``.
+
+    The receptive fields are those of the paper's local models (variance
+    ``sigma2``, centres such that every training state has weight >= 0.7 in
+    one); each local model is a weighted least-squares fit of ``(x - c, 1)``
+    to ``u``, and predictions blend them with normalised weights.
+
+    Parameters
+    ----------
+    sigma2 : float, default=0.25
+        Receptive-field variance.
+    """
+
+    def __init__(self, sigma2=SIGMA2):
+        self.sigma2 = sigma2
+
+    def fit(self, X, U):
+        """Fit the local models; returns ``self``."""
+        self.centers_ = place_centers(X, self.sigma2)
+        weights = np.sqrt(receptive_weights(X, self.centers_, self.sigma2))
+        self.coefs_ = np.stack([
+            np.linalg.lstsq(with_bias(X - c) * w[:, None], U * w[:, None], rcond=None)[0]
+            for c, w in zip(self.centers_, weights.T)
+        ])
+        return self
+
+    def predict(self, X):
+        """Blend of the local predictions at the states ``X``."""
+        mix = mixture_weights(X, self.centers_, self.sigma2)
+        out = np.zeros((len(X), self.coefs_.shape[2]))
+        for m, c in enumerate(self.centers_):
+            out += mix[:, m : m + 1] * (with_bias(X - c) @ self.coefs_[m])
+        return out
+
+
+def split_trajectories(data, seed, test_size=0.1):
+    """Train and test row indices: ``test_size`` of each task space's trajectories.
+
+    Parameters
+    ----------
+    data : Bunch
+        Output of :func:`make_kuka_lwr` (``groups`` and ``trajectory``).
+    seed : int
+        Seeds the split.
+    test_size : float, default=0.1
+        Fraction of each task space's trajectories held out (at least one).
+
+    Returns
+    -------
+    train, test : ndarray of int
+    """
+    test = np.zeros(len(data.groups), dtype=bool)
+    for space in np.unique(data.groups):
+        rows = data.groups == space
+        ids = np.unique(data.trajectory[rows])
+        split = GroupShuffleSplit(n_splits=1, test_size=max(1, round(test_size * len(ids))),
+                                  random_state=seed)
+        _, held = next(split.split(ids, groups=ids))
+        test |= rows & np.isin(data.trajectory, ids[held])
+    return np.flatnonzero(~test), np.flatnonzero(test)
+
+
+def make_learner(seed, anchor=ANCHOR):
+    """The two-step learner of the KUKA experiment.
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the estimators.
+    anchor : float, default=ANCHOR
+        Step 1's anchor weight.
+
+    Returns
+    -------
+    learner : TwoStepNullspaceLearner
+    """
+    return TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(RBFFeatures(STEP1_RBFS), anchor=anchor, n_jobs=1,
+                                    random_state=seed),
+        ConstraintConsistentPolicy(RBFFeatures(POLICY_RBFS), random_state=seed),
+    )
+
+
+def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=ANCHOR,
+                   alpha=ALPHA):
+    """One trial: draw the data, split by trajectory, fit every method, score.
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the data, the split and the learners.
+    p : float
+        Exponent of the policy's potential.
+    n_trajectories, n_steps : int, default=250 and 40
+        Trajectories per task space and samples per trajectory.
+    anchor : float, default=ANCHOR
+        Step 1's anchor weight.
+    alpha : float, default=ALPHA
+        Policy gain of the data.
+
+    Returns
+    -------
+    rows : list of dict
+        One row per method with ``E_ns_<space>`` (test trajectories), ``nUPE``,
+        ``nCPE``, ``fit_seconds`` and, for the two-step rows, per task space
+        the LM iterations (``n_iter_*``) and convergence (``converged_*``),
+        and step 2's ridge.
+    """
+    data = make_kuka_lwr(n_trajectories, n_steps, p=p, alpha=alpha, random_state=seed)
+    train, test = split_trajectories(data, seed)
+    X, U, groups = data.X[train], data.U[train], data.groups[train]
+    Xt, gt = data.X[test], data.groups[test]
+    ns_t, pi_t, N_t = data.ns[test], data.pi[test], data.N[test]
+    base = {"seed": seed, "p": p, "alpha_policy_gain": alpha}
+
+    def scores(row, ns_pred, pi_pred):
+        for space in TASK_SPACES:
+            m = gt == space
+            row[f"E_ns_{space}"] = nullspace_error(ns_t[m], ns_pred[m])
+        row.update(nUPE=unconstrained_policy_error(pi_t, pi_pred),
+                   nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
+        return row
+
+    rows = []
+    start = time.perf_counter()
+    # Direct: one regression per task space for E_ns (as step 1 is per task
+    # space), one on all data for the policy (as step 2).
+    ns_direct = np.zeros_like(ns_t)
+    for space in TASK_SPACES:
+        m, mt = groups == space, gt == space
+        ns_direct[mt] = LocalLinearDirect().fit(X[m], U[m]).predict(Xt[mt])
+    pi_direct = LocalLinearDirect().fit(X, U).predict(Xt)
+    row = scores(dict(base, method="direct"), ns_direct, pi_direct)
+    rows.append(dict(row, fit_seconds=time.perf_counter() - start))
+
+    with warnings.catch_warnings():
+        # Recorded in the converged_* columns instead.
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        start = time.perf_counter()
+        learner = make_learner(seed, anchor).fit(X, U, groups)
+        seconds = time.perf_counter() - start
+    step1 = learner.nullspace_
+    row = scores(dict(base, method="novel", anchor=anchor), learner.predict_nullspace(Xt, gt),
+                 learner.predict(Xt))
+    row.update(policy_alpha=float(np.mean(learner.policy_.alpha_)), fit_seconds=seconds)
+    for g, it, ok in zip(step1.groups_, step1.n_iter_, step1.converged_):
+        row.update({f"n_iter_{g}": int(it), f"converged_{g}": bool(ok)})
+    rows.append(row)
+
+    # Same step 1, step 2's ridge chosen by holding out each task space.
+    start = time.perf_counter()
+    V = step1.predict(X, groups)
+    policy_alpha, _ = select_policy_alpha(learner.policy_, X, U, V, groups, CV_ALPHAS)
+    policy = clone(learner.policy_).set_params(alpha=policy_alpha).fit(X, V)
+    cv_row = dict(row, method="novel_cv", policy_alpha=policy_alpha,
+                  fit_seconds=seconds + time.perf_counter() - start)
+    pi_pred = policy.predict(Xt)
+    cv_row.update(nUPE=unconstrained_policy_error(pi_t, pi_pred),
+                  nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
+    rows.append(cv_row)
+    return rows
+
+
+def run_tables(n_trials=20, *, n_jobs=2, master_seed=0, policies=POLICIES, progress=True,
+               **trial_kw):
+    """Tables VI and VII: ``n_trials`` trials per policy.
+
+    Parameters
+    ----------
+    n_trials : int, default=20
+        Trials per policy (the paper: 20).
+    n_jobs : int, default=2
+        joblib workers over trials.
+    master_seed : int, default=0
+        The seed all trial seeds are drawn from.
+    policies : sequence of float, default=(2.0, 1.8, 1.5)
+        Exponents ``p``.
+    progress : bool, default=True
+        Show a progress bar.
+    **trial_kw
+        Passed to :func:`evaluate_trial`.
+
+    Returns
+    -------
+    rows : list of dict
+        :func:`evaluate_trial` rows with ``trial`` added.
+    """
+    seeds = trial_seeds(master_seed, n_trials, stream=0)
+    tasks = [dict(seed=s, p=p, **trial_kw) for p in policies for s in seeds]
+    results = run_parallel(evaluate_trial, tasks, n_jobs=n_jobs, desc="kuka tables",
+                           progress=progress)
+    rows = []
+    for k, res in enumerate(results):
+        rows += [dict(trial=k % n_trials, **row) for row in res]
+    return rows
+
+
+def _values(rows, p, method, key):
+    return np.array([r[key] for r in rows if r["p"] == p and r["method"] == method], float)
+
+
+def _worse(ours, paper):
+    """Why a novel cell misses the paper: mean and/or s.d. larger."""
+    notes = []
+    if ours.mean() > paper[0]:
+        notes.append(f"mean {ours.mean():.3g} > {paper[0]:.3g}")
+    if len(ours) > 1 and ours.std(ddof=1) > paper[1]:
+        notes.append(f"s.d. {ours.std(ddof=1):.3g} > {paper[1]:.3g}")
+    return "; ".join(notes)
+
+
+def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
+    """Write Tables VI and VII (ours beside the paper's) as markdown.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Output of :func:`run_tables`.
+    path : str
+        Markdown file to write.
+    wall_seconds : float, default=None
+        Wall time of the run, reported when given.
+    n_trials : int, default=None
+        Trials per policy, reported when given.
+
+    Returns
+    -------
+    path : str
+    """
+    policies = sorted({r["p"] for r in rows}, reverse=True)
+    methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in rows)]
+    anchor = next((r["anchor"] for r in rows if r.get("anchor") not in (None, "")), None)
+    gain = rows[0]["alpha_policy_gain"]
+    lines = [
+        "# 7-DOF KUKA LWR-III experiment (paper section IV-C): Tables VI and VII",
+        "",
+        f"Produced by `python -m sklearn_nullspace reproduce kuka` ({n_trials or '?'} "
+        "trials per policy; test errors on a random 10 % of the trajectories of each "
+        f"task space). Policy gain alpha = {gain} (calibrated on the Direct baseline, "
+        f"see `sklearn_nullspace/experiments/kuka.py`); step-1 anchor = {anchor}. "
+        "Ours: mean ± s.d. and median; the paper's: mean ± s.d.",
+    ]
+    if wall_seconds is not None:
+        lines.append(f"\nWall time: {wall_seconds:.0f} s.")
+    lines += ["", "## Table VI: normalised error in the nullspace component, E_ns", "",
+              "| Policy | Constraint | Method | E_ns (ours) | E_ns median | E_ns (paper) |",
+              "|---|---|---|---|---|---|"]
+    misses = []
+    for p in policies:
+        for space in TASK_SPACES:
+            for method in ("novel", "direct"):
+                v = _values(rows, p, method, f"E_ns_{space}")
+                paper = PAPER_TABLE_VI.get(p, {}).get(space, {}).get(method)
+                lines.append(f"| p={p} | {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | "
+                             f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
+                             f"{paper_cell(paper, '{:.3f}')} |")
+                if method == "novel" and paper and _worse(v, paper):
+                    misses.append(f"Table VI, p={p}, {SPACE_NAMES[space]}: {_worse(v, paper)}")
+    lines += ["", "## Table VII: normalised error in the policy (both steps)", "",
+              "| Policy | Method | nUPE (ours) | nUPE median | nUPE (paper) | "
+              "nCPE (ours) | nCPE median | nCPE (paper) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for p in policies:
+        for method in methods:
+            cells = []
+            for key in ("nUPE", "nCPE"):
+                v = _values(rows, p, method, key)
+                paper_method = "novel" if method.startswith("novel") else method
+                paper = PAPER_TABLE_VII.get(p, {}).get(paper_method, {}).get(key)
+                shown = paper if method in ("novel", "direct") else None
+                cells.append(f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
+                             f"{paper_cell(shown, '{:.3f}')}")
+                if method == "novel" and paper and _worse(v, paper):
+                    misses.append(f"Table VII, p={p}, {key}: {_worse(v, paper)}")
+            lines.append(f"| p={p} | {METHOD_NAMES[method]} | " + " | ".join(cells) + " |")
+    lines += ["", "## Cells where ours is worse than the paper (mean or s.d.)", ""]
+    lines += [f"- {m}" for m in misses] or ["- none"]
+    beaten = []
+    for p in policies:
+        for key in [f"E_ns_{s}" for s in TASK_SPACES] + ["nUPE", "nCPE"]:
+            if _values(rows, p, "novel", key).mean() >= _values(rows, p, "direct", key).mean():
+                beaten.append(f"p={p} {key}")
+    lines += ["", "## Rows where Direct beats ours (mean)", ""]
+    lines += [f"- {b}" for b in beaten] or ["- none"]
+    fit = {m: np.mean([r["fit_seconds"] for r in rows if r["method"] == m]) for m in methods}
+    lines += ["", "## Mean fit time per trial", ""]
+    lines += [f"- {METHOD_NAMES[m]}: {fit[m]:.1f} s" for m in methods]
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return path
+
+
+def run(n_trials=20, *, n_jobs=2, out="benchmarks/results", master_seed=0,
+        policies=POLICIES, progress=True, **trial_kw):
+    """Run the KUKA reproduction and write its files into ``out``.
+
+    Parameters
+    ----------
+    n_trials : int, default=20
+        Trials per policy (the paper: 20).
+    n_jobs : int, default=2
+        joblib workers over trials.
+    out : str, default="benchmarks/results"
+        Output directory (created).
+    master_seed : int, default=0
+        The one seed of the run.
+    policies : sequence of float, default=(2.0, 1.8, 1.5)
+        Exponents ``p``.
+    progress : bool, default=True
+        Show a progress bar.
+    **trial_kw
+        Passed to :func:`evaluate_trial` (e.g. ``n_trajectories`` for a smoke
+        run).
+
+    Returns
+    -------
+    paths : dict
+        ``"trials_csv"``, ``"tables_md"`` and ``"wall_seconds"``.
+    """
+    os.makedirs(out, exist_ok=True)
+    start = time.perf_counter()
+    rows = run_tables(n_trials, n_jobs=n_jobs, master_seed=master_seed, policies=policies,
+                      progress=progress, **trial_kw)
+    paths = {"trials_csv": os.path.join(out, "kuka_trials.csv"),
+             "tables_md": os.path.join(out, "kuka_tables.md")}
+    write_csv(paths["trials_csv"], uniform_rows(rows))
+    wall = time.perf_counter() - start
+    write_tables(rows, paths["tables_md"], wall_seconds=wall, n_trials=n_trials)
+    paths["wall_seconds"] = wall
+    return paths
+
+
+DEV_SEED = 0  # the development data set (not a trial seed)
+SWEEP_ANCHORS = (0.0, 0.3, 0.1, 0.03, 0.01, 0.003)
+
+
+def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajectories=250,
+                     out="benchmarks/results", n_jobs=2):
+    """Step 1's E_ns per task space against the anchor weight, development data.
+
+    ``anchor=0`` is the paper's objective alone (E1 from the direct start, no
+    restarts: the authors' toolbox). Test points: a random 10 % of the
+    trajectories of each task space, as in :func:`evaluate_trial`.
+
+    Parameters
+    ----------
+    anchors : sequence of float, default=SWEEP_ANCHORS
+        Anchor weights.
+    p : float, default=2.0
+        Exponent of the policy's potential.
+    seed : int, default=DEV_SEED
+        Data seed.
+    n_trajectories : int, default=250
+        Trajectories per task space.
+    out : str, default="benchmarks/results"
+        Output directory of ``kuka_anchor_sweep.md``.
+    n_jobs : int, default=2
+        joblib workers over (anchor, task space) fits.
+
+    Returns
+    -------
+    path : str
+    """
+    from joblib import Parallel, delayed
+
+    data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
+    train, test = split_trajectories(data, seed)
+
+    def fit_one(anchor, space):
+        m, mt = data.groups[train] == space, data.groups[test] == space
+        kw = {"anchor": anchor} if anchor > 0 else {"init": "direct", "n_restarts": 0}
+        est = NullspaceComponentRegressor(RBFFeatures(STEP1_RBFS), n_jobs=1,
+                                          random_state=seed, **kw)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            start = time.perf_counter()
+            est.fit(data.X[train][m], data.U[train][m])
+            seconds = time.perf_counter() - start
+        pred = est.predict(data.X[test][mt])
+        return nullspace_error(data.ns[test][mt], pred), seconds
+
+    jobs = [(a, s) for a in anchors for s in TASK_SPACES]
+    results = dict(zip(jobs, Parallel(n_jobs=n_jobs)(delayed(fit_one)(a, s) for a, s in jobs)))
+    lines = [
+        "# KUKA LWR: step-1 E_ns against the anchor weight (development data)",
+        "",
+        f"Produced by `python -m sklearn_nullspace.experiments.kuka`: make_kuka_lwr(p={p}, "
+        f"alpha={ALPHA}, random_state={seed}), {STEP1_RBFS} RBFs per task space, test "
+        "points on 10 % of the trajectories. anchor 0 is E1 alone from the direct start "
+        "(the paper's objective and the authors' toolbox). Ground truth is used here "
+        "to *show* the trade-off; the reproduction's trials use other seeds.",
+        "",
+        "| anchor | " + " | ".join(SPACE_NAMES[s] for s in TASK_SPACES) + " | fit time (4 spaces) |",
+        "|---" * (len(TASK_SPACES) + 2) + "|",
+    ]
+    for a in anchors:
+        cells = [f"{results[(a, s)][0]:.3f}" for s in TASK_SPACES]
+        seconds = sum(results[(a, s)][1] for s in TASK_SPACES)
+        lines.append(f"| {a:g} | " + " | ".join(cells) + f" | {seconds:.1f} s |")
+    paper = PAPER_TABLE_VI.get(p, {})
+    if paper:
+        lines.append("| paper (Novel) | " + " | ".join(
+            f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES) + " | |")
+    path = os.path.join(out, "kuka_anchor_sweep.md")
+    os.makedirs(out, exist_ok=True)
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return path
+
+
+if __name__ == "__main__":
+    print(run_anchor_sweep())

@@ -1,0 +1,78 @@
+"""Smoke tests of the KUKA LWR reproduction and its command line."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sklearn_nullspace import __main__ as cli
+from sklearn_nullspace.datasets import make_kuka_lwr
+from sklearn_nullspace.experiments import EXPERIMENTS, kuka
+
+
+@pytest.fixture(scope="module")
+def kuka_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("kuka")
+    # End to end but small: 2 trials, 25 trajectories per task space, 2 policies.
+    paths = kuka.run(2, n_jobs=2, out=str(out), policies=(2.0, 1.5), n_trajectories=25,
+                     progress=False)
+    return out, paths
+
+
+def test_kuka_files_appear(kuka_run):
+    out, paths = kuka_run
+    for name in ("kuka_trials.csv", "kuka_tables.md"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0
+    assert paths["wall_seconds"] > 0
+
+
+def test_kuka_trials_are_finite(kuka_run):
+    out, _ = kuka_run
+    df = pd.read_csv(out / "kuka_trials.csv")
+    assert len(df) == 2 * 2 * 3  # policies x trials x (direct, novel, novel_cv)
+    assert set(df.method) == {"direct", "novel", "novel_cv"}
+    metrics = [f"E_ns_{s}" for s in kuka.TASK_SPACES] + ["nUPE", "nCPE"]
+    values = df[metrics].to_numpy(dtype=float)
+    assert np.isfinite(values).all() and (values >= 0).all()
+    assert set(df.p) == {2.0, 1.5} and df.seed.nunique() == 2
+
+
+def test_kuka_tables_show_paper_values(kuka_run):
+    out, _ = kuka_run
+    text = (out / "kuka_tables.md").read_text()
+    assert "Table VI" in text and "Table VII" in text
+    assert "0.175 ± 0.021" in text  # paper, p=2, x-y-z, Novel E_ns
+    assert "0.870 ± 0.043" in text  # paper, p=1.5, Novel nUPE
+    assert "Direct" in text and "Novel (ours)" in text
+
+
+def test_split_holds_out_whole_trajectories_of_every_task_space():
+    data = make_kuka_lwr(20, 5, random_state=0)
+    train, test = kuka.split_trajectories(data, seed=0)
+    assert len(np.intersect1d(train, test)) == 0 and len(train) + len(test) == len(data.X)
+    key = np.char.add(data.groups.astype(str), data.trajectory.astype(str))
+    assert not set(key[train]) & set(key[test])
+    for space in kuka.TASK_SPACES:
+        held = np.unique(data.trajectory[test][data.groups[test] == space])
+        assert len(held) == 2  # 10 % of 20
+
+
+def test_direct_baseline_fits_linear_data_exactly():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, size=(300, 3))
+    U = X @ rng.normal(size=(3, 2)) + 0.5
+    direct = kuka.LocalLinearDirect().fit(X, U)
+    np.testing.assert_allclose(direct.predict(X), U, atol=1e-8)
+
+
+def test_cli_reproduce_kuka_dispatches(monkeypatch, capsys, tmp_path):
+    calls = {}
+
+    def fake_run(**kwargs):
+        calls.update(kwargs)
+        return {"tables_md": str(tmp_path / "k.md"), "wall_seconds": 1.0}
+
+    monkeypatch.setitem(EXPERIMENTS, "kuka", fake_run)
+    assert cli.main(["reproduce", "kuka", "--n-jobs", "1", "--out", str(tmp_path)]) == 0
+    # No --trials: the experiment's own default (the paper's 20).
+    assert calls == {"n_jobs": 1, "out": str(tmp_path), "master_seed": 0}
+    assert "k.md" in capsys.readouterr().out
