@@ -27,8 +27,8 @@ information on the training states and are dropped (the minimum-norm answer).
 """
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_factor, cho_solve
-from scipy.linalg.blas import dsyrk
+from scipy.linalg.blas import dsymv, dsyrk
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 # A run whose objective fell by less than STALL_DECREASE (relative) over the
 # last STALL_WINDOW iterations is crawling along a flat valley of a
@@ -45,7 +45,7 @@ def khatri_rao_rows(G, F):
     return (G[:, :, None] * F[:, None, :]).reshape(len(G), -1)
 
 
-def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE):
+def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE, upper_only=False):
     """Return ``sum_n w_n kron(g_n g_n^T, f_n f_n^T)`` without a loop over samples.
 
     Parameters
@@ -58,6 +58,9 @@ def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE):
         Non-negative sample weights ``w_n``; ``None`` means all ones.
     chunk_size : int, default=CHUNK_SIZE
         Samples per block; bounds the memory to ``chunk_size * d * m`` doubles.
+    upper_only : bool, default=False
+        Return only the upper triangle (the strict lower one is zero), as
+        ``scipy.linalg.blas.dsymv`` and ``lapack.dpotrf(lower=0)`` read it.
 
     Returns
     -------
@@ -67,17 +70,23 @@ def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE):
     n, d = G.shape
     m = F.shape[1]
     gram = np.zeros((d * m, d * m), order="F")
+    # One buffer for the Jacobian rows of every chunk: no fresh allocation
+    # (and page faults) per chunk and per iteration.
+    buffer = np.empty((min(chunk_size, n), d * m))
     for start in range(0, n, chunk_size):
         stop = min(start + chunk_size, n)
         g = G[start:stop]
         if weights is not None:
             g = g * np.sqrt(weights[start:stop])[:, None]
-        rows = khatri_rao_rows(g, F[start:stop])
+        rows = buffer[: stop - start]
+        for a in range(d):  # column block a of kron(g, f) is g_a f
+            np.multiply(F[start:stop], g[:, a : a + 1], out=rows[:, a * m : (a + 1) * m])
         # rows.T is Fortran-ordered: syrk reads it without a copy and updates
         # the upper triangle in place (half the flops of rows.T @ rows).
         gram = dsyrk(1.0, rows.T, beta=1.0, c=gram, trans=0, lower=0, overwrite_c=1)
-    upper = np.triu(gram)
-    return upper + np.triu(gram, 1).T
+    if upper_only:
+        return gram
+    return gram + np.triu(gram, 1).T
 
 
 def khatri_rao_rhs(G, F, r, weights=None):
@@ -121,7 +130,7 @@ def e1_value(V, U, eps2, weights=None):
     return float(r2.sum() if weights is None else weights @ r2)
 
 
-def triangular_factor(A, y=None, *, chunk_size=CHUNK_SIZE):
+def triangular_factor(A, y=None, *, n_rows=None, chunk_size=CHUNK_SIZE):
     """``R`` (and ``Q^T y``) of the QR factorisation of ``A``, chunk by chunk (TSQR).
 
     Parameters
@@ -131,6 +140,8 @@ def triangular_factor(A, y=None, *, chunk_size=CHUNK_SIZE):
         (so the whole of ``A`` never needs to exist at once).
     y : ndarray of shape (n_samples,), default=None
         Right-hand side.
+    n_rows : int, default=None
+        Number of rows; needed when ``A`` is a callable and ``y`` is None.
     chunk_size : int, default=CHUNK_SIZE
         Rows per block.
 
@@ -142,7 +153,10 @@ def triangular_factor(A, y=None, *, chunk_size=CHUNK_SIZE):
         ``Q^T y``, so ``||A x - y||^2 = ||R x - z||^2 + const``.
     """
     rows_of = A if callable(A) else (lambda start, stop: A[start:stop])
-    n = len(y) if y is not None else (A.shape[0] if not callable(A) else None)
+    if n_rows is not None:
+        n = n_rows
+    else:
+        n = len(y) if y is not None else A.shape[0]
     R, z = None, None
     for start in range(0, n, chunk_size):
         stop = min(start + chunk_size, n)
@@ -169,21 +183,36 @@ class Orthonormal:
         Sample weights; orthonormality is then in the weighted inner product.
     rcond : float, default=1e-10
         Relative singular-value cut-off.
+    chunk_size : int, default=CHUNK_SIZE
+        Rows per block of the triangular factorisation.
+    overwrite_features : bool, default=False
+        Compute ``Q`` in ``F``'s own memory (``F`` is destroyed). At a million
+        samples the features are the largest array of a fit; this keeps one
+        copy of them instead of two. Ignored unless ``F`` is a writeable,
+        C-contiguous float64 array.
     """
 
-    def __init__(self, F, weights=None, rcond=1e-10, chunk_size=CHUNK_SIZE):
+    def __init__(self, F, weights=None, rcond=1e-10, chunk_size=CHUNK_SIZE,
+                 overwrite_features=False):
         sw = None if weights is None else np.sqrt(weights)
-        Fw = F if sw is None else F * sw[:, None]
         # SVD of the triangular factor of F, not eigh of F^T F: the latter
         # squares the condition number and invents singular values below
-        # ~1e-8 s_max, i.e. keeps noise directions.
-        R, _ = triangular_factor(Fw, chunk_size=chunk_size)
+        # ~1e-8 s_max, i.e. keeps noise directions. The weighted rows are
+        # made block by block, never as a whole weighted copy of F.
+        rows = (lambda start, stop: F[start:stop]) if sw is None else (
+            lambda start, stop: F[start:stop] * sw[start:stop, None])
+        R, _ = triangular_factor(rows, n_rows=len(F), chunk_size=chunk_size)
         _, svals, Vt = np.linalg.svd(R, full_matrices=False)
         keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
         self.svals = svals[keep]
         self.V = Vt[keep].T
-        self.Q = (F @ self.V) / self.svals  # orthonormal in the weighted product
         self.rank = int(keep.sum())
+        in_place = (overwrite_features and F.dtype == np.float64
+                    and F.flags.c_contiguous and F.flags.writeable)
+        if in_place:
+            self.Q = _right_multiply_in_place(F, self.V, self.svals, chunk_size)
+        else:
+            self.Q = (F @ self.V) / self.svals  # orthonormal in the weighted product
 
     def to_weights(self, C):
         """Weights ``W`` (d, m) on the original features from coefficients ``C``."""
@@ -192,6 +221,21 @@ class Orthonormal:
     def from_weights(self, W):
         """Coefficients ``C`` (d, rank) of given weights ``W`` (d, m)."""
         return (W @ self.V) * self.svals
+
+
+def _right_multiply_in_place(F, V, svals, chunk_size):
+    """``(F @ V) / svals`` written over ``F``'s buffer, block by block.
+
+    The result has ``k <= m`` columns, so its rows ``start:stop`` occupy the
+    flat positions ``[start k, stop k)`` of the buffer: never beyond the rows
+    of ``F`` still to be read. Writing the blocks back in order is safe.
+    """
+    n, k = len(F), V.shape[1]
+    out = F.reshape(-1)[: n * k].reshape(n, k)
+    for start in range(0, n, chunk_size):
+        stop = min(start + chunk_size, n)
+        out[start:stop] = (F[start:stop] @ V) / svals
+    return out
 
 
 class LMResult:
@@ -293,7 +337,8 @@ def levenberg_marquardt_e1(
         if objective <= tiny:
             return LMResult(C, e1, objective, n_iter - 1, True, "objective is zero", lam)
         r, G = e1_residuals(V, U, eps2)
-        H = khatri_rao_gram(G, Q, weights, chunk_size=chunk_size)
+        # Upper triangle only: the Cholesky factorisation and dsymv read nothing else.
+        H = khatri_rao_gram(G, Q, weights, chunk_size=chunk_size, upper_only=True)
         grad = khatri_rao_rhs(G, Q, r, weights).ravel() + pen_flat * C.ravel()
         H[np.diag_indices(n_params)] += pen_flat
         col_norms = np.sqrt(np.clip(np.diag(H), 0.0, None))
@@ -309,7 +354,7 @@ def levenberg_marquardt_e1(
             e1_new = e1_value(V_new, U, eps2, weights)
             objective_new = e1_new + float(pen_flat @ (C_new.ravel() ** 2))
             # Reduction predicted by the quadratic model ||r + J step||^2 + pen.
-            predicted = -(2.0 * step @ grad + step @ (H @ step))
+            predicted = -(2.0 * step @ grad + step @ dsymv(1.0, H, step, lower=0))
             actual = objective - objective_new
             if actual > 0 and predicted > 0:
                 rho = actual / predicted
@@ -334,10 +379,19 @@ def levenberg_marquardt_e1(
 
 
 def _damped_step(H, grad, lam):
-    """Solve ``(H + lam I) step = -grad`` with a Cholesky factorisation."""
-    A = H.copy()
+    """Solve ``(H + lam I) step = -grad``; ``H`` holds the upper triangle only.
+
+    LAPACK's Cholesky directly (scipy's ``cho_factor`` wrapper costs as much
+    as the factorisation at these sizes); a least-squares solve of the
+    symmetrised matrix if it is not positive definite.
+    """
+    A = H.copy(order="F")
     A[np.diag_indices_from(A)] += lam
-    try:
-        return -cho_solve(cho_factor(A, lower=False, check_finite=False), grad)
-    except LinAlgError:
-        return -np.linalg.lstsq(A, grad, rcond=None)[0]
+    factor, info = dpotrf(A, lower=0, clean=0, overwrite_a=1)
+    if info == 0:
+        step, info = dpotrs(factor, grad, lower=0)
+        if info == 0:
+            return -step
+    A = H + np.triu(H, 1).T
+    A[np.diag_indices_from(A)] += lam
+    return -np.linalg.lstsq(A, grad, rcond=None)[0]
