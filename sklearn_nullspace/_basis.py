@@ -18,6 +18,9 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 __all__ = ["RBFFeatures", "LinearFeatures"]
 
+# Rows per block in RBFFeatures.transform.
+_TRANSFORM_BLOCK = 8192
+
 
 class RBFFeatures(TransformerMixin, BaseEstimator):
     """Normalised Gaussian radial basis functions.
@@ -154,8 +157,20 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
             Feature values, float64.
         """
         check_is_fitted(self)
-        X = validate_data(self, X, reset=False, dtype=[np.float64, np.float32])
-        exponent = -0.5 * cdist(np.asarray(X, dtype=np.float64), self.centers_, "sqeuclidean")
+        X = np.asarray(
+            validate_data(self, X, reset=False, dtype=[np.float64, np.float32]), dtype=np.float64
+        )
+        phi = np.empty((len(X), len(self.centers_)))
+        # Row blocks: the distance and exponential temporaries stay at
+        # _TRANSFORM_BLOCK x n_centers, so a million samples need one
+        # n_samples x n_centers array (the output), not three.
+        for start in range(0, len(X), _TRANSFORM_BLOCK):
+            rows = slice(start, min(start + _TRANSFORM_BLOCK, len(X)))
+            phi[rows] = self._kernels(X[rows])
+        return phi
+
+    def _kernels(self, X):
+        exponent = -0.5 * cdist(X, self.centers_, "sqeuclidean")
         exponent /= self.width_**2
         if not self.normalize:
             return np.exp(exponent)

@@ -73,8 +73,9 @@ _MIN_WEIGHT = 1e-6
 # the training states barely excite would need huge weights and extrapolate
 # wildly between samples.
 _RCOND = 1e-10
-# Samples per block in the local-differences estimate.
+# Samples per block in the local-differences estimate and in predict.
 _NEIGHBOUR_BLOCK = 8192
+_PREDICT_BLOCK = 8192
 # LM iterations every start gets before the best are continued (robustness
 # benchmark: 15 kept the quality of 30 at 75 % of the time; 8 lost some).
 _SCREEN_ITER = 15
@@ -97,20 +98,24 @@ def local_nullspace_targets(X, U, rank, n_neighbors=30):
         States of one task space.
     U : ndarray of shape (n_samples, d)
         Actions.
-    rank : int
-        Assumed task-space dimension ``k`` (1 <= k < d).
+    rank : int or sequence of int
+        Assumed task-space dimension ``k`` (1 <= k < d); a sequence gives one
+        estimate per rank from one neighbour search and one set of local fits.
     n_neighbors : int, default=30
         Neighbourhood size (the sample itself included).
 
     Returns
     -------
-    ns_estimate : ndarray of shape (n_samples, d)
+    ns_estimate : ndarray of shape (n_samples, d), or a list of them
+        One per rank when ``rank`` is a sequence.
     """
+    ranks = [rank] if isinstance(rank, numbers.Integral) else list(rank)
+    outs = [np.empty_like(U) for _ in ranks]
     n_neighbors = min(n_neighbors, len(X))
     if n_neighbors <= X.shape[1] + 1:
-        return U.copy()
+        outs = [U.copy() for _ in ranks]
+        return outs[0] if isinstance(rank, numbers.Integral) else outs
     nn = NearestNeighbors(n_neighbors=n_neighbors).fit(X)
-    out = np.empty_like(U)
     # Blocks of samples bound the (block, n_neighbors, d) temporaries.
     for start in range(0, len(X), _NEIGHBOUR_BLOCK):
         rows = slice(start, min(start + _NEIGHBOUR_BLOCK, len(X)))
@@ -124,17 +129,20 @@ def local_nullspace_targets(X, U, rank, n_neighbors=30):
         coef = np.linalg.solve(gram, np.einsum("nki,nkj->nij", design, local))
         residuals = local - np.einsum("nki,nij->nkj", design, coef)
         _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", residuals, residuals))
-        task = vecs[:, :, -rank:]  # largest spread: the task directions
         u = U[rows]
-        out[rows] = u - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, u))
-    return out
+        for out, k in zip(outs, ranks):
+            task = vecs[:, :, -k:]  # largest spread: the task directions
+            out[rows] = u - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, u))
+    return outs[0] if isinstance(rank, numbers.Integral) else outs
 
 
 class _Subproblem:
     """One weighted E1 fit: orthonormal features, actions, weights, penalty."""
 
-    def __init__(self, features, U, weights, alpha, rcond):
-        self.basis = Orthonormal(features, weights, rcond=rcond)
+    def __init__(self, features, U, weights, alpha, rcond, owned=True):
+        # The features are the fit's largest array and used for nothing else:
+        # their buffer becomes Q's (one n x m array per group, not two).
+        self.basis = Orthonormal(features, weights, rcond=rcond, overwrite_features=owned)
         self.U = U
         self.weights = weights
         self.penalty = alpha / self.basis.svals**2 if alpha > 0 else None
@@ -178,7 +186,12 @@ class _ParametricComponent:
         self.coef = coef
 
     def predict(self, X):
-        return self.basis.transform(X) @ self.coef.T
+        # In row blocks: no n_samples x n_basis array at prediction time.
+        out = np.empty((len(X), len(self.coef)))
+        for start in range(0, len(X), _PREDICT_BLOCK):
+            rows = slice(start, min(start + _PREDICT_BLOCK, len(X)))
+            out[rows] = self.basis.transform(X[rows]) @ self.coef.T
+        return out
 
 
 class _LocalLinearComponent:
@@ -365,7 +378,11 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                         f"{features.shape[1]} basis functions of its model."
                     )
                 locals_[label] = basis
-                problems.append((_Subproblem(features, Ug, None, self.alpha, _RCOND), targets))
+                # A transformer may hand back its input (an identity map): then
+                # the features are not ours to overwrite.
+                owned = not np.may_share_memory(features, Xg)
+                sub = _Subproblem(features, Ug, None, self.alpha, _RCOND, owned=owned)
+                problems.append((sub, targets))
                 owners.append((label, 0))
             else:
                 centers = place_centers(Xg, self.sigma2)
@@ -393,8 +410,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         if self.init in ("auto", "direct"):
             targets.append(Ug)
         if self.init in ("auto", "differences"):
-            for rank in range(1, Ug.shape[1]):
-                targets.append(local_nullspace_targets(Xg, Ug, rank))
+            # All ranks from one neighbour search (the costly part at large n).
+            targets += local_nullspace_targets(Xg, Ug, range(1, Ug.shape[1]))
         return targets or [Ug]
 
     def _starts(self, sub, targets, rng):

@@ -52,8 +52,9 @@ def consistent_least_squares(features, V, weights=None, alpha="gcv", rcond=1e-12
 
     Parameters
     ----------
-    features : ndarray of shape (n_samples, m)
-        Features ``f_n``.
+    features : ndarray of shape (n_samples, m) or callable
+        Features ``f_n``, or ``features(start, stop)`` returning the rows
+        ``start:stop`` (so that the n x m feature matrix need never exist).
     V : ndarray of shape (n_samples, d)
         Targets (nonzero rows).
     weights : ndarray of shape (n_samples,), default=None
@@ -78,9 +79,10 @@ def consistent_least_squares(features, V, weights=None, alpha="gcv", rcond=1e-12
     directions = V / np.where(norms > 0, norms, 1.0)[:, None]
     sw = np.ones(n) if weights is None else np.sqrt(weights)
     targets = norms * sw
+    feature_rows = features if callable(features) else (lambda start, stop: features[start:stop])
     R, z = triangular_factor(
         lambda start, stop: khatri_rao_rows(
-            directions[start:stop] * sw[start:stop, None], features[start:stop]
+            directions[start:stop] * sw[start:stop, None], feature_rows(start, stop)
         ),
         targets,
         chunk_size=chunk_size,
@@ -93,7 +95,7 @@ def consistent_least_squares(features, V, weights=None, alpha="gcv", rcond=1e-12
         n_eff = float(n if weights is None else np.sum(weights))
         alpha = _gcv_alpha(svals, proj, float(targets @ targets), n_eff)
     coef = Vt.T @ (proj * svals / (svals**2 + alpha))
-    return coef.reshape(d, features.shape[1]), float(alpha)
+    return coef.reshape(d, R.shape[1] // d), float(alpha)
 
 
 def _gcv_alpha(svals, proj, total, n):
@@ -234,9 +236,13 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             basis = clone(self.basis) if self.basis is not None else RBFFeatures(100)
             if "random_state" in basis.get_params() and basis.get_params()["random_state"] is None:
                 basis.set_params(random_state=self.random_state)
-            features = basis.fit_transform(X)
+            basis.fit(X)
             self.basis_ = basis
-            self.coef_, self.alpha_ = consistent_least_squares(features, V, w, self.alpha)
+            # Features made block by block inside the factorisation: memory
+            # stays at one block, whatever the number of samples.
+            self.coef_, self.alpha_ = consistent_least_squares(
+                lambda start, stop: basis.transform(X[start:stop]), V, w, self.alpha
+            )
         else:
             centers = place_centers(X, self.sigma2)
             weights = receptive_weights(X, centers, self.sigma2) * w[:, None]
@@ -268,7 +274,11 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         check_is_fitted(self)
         X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
         if self.model == "parametric":
-            out = self.basis_.transform(X) @ self.coef_.T
+            # In row blocks: no n_samples x n_basis array at prediction time.
+            out = np.empty((len(X), len(self.coef_)))
+            for start in range(0, len(X), CHUNK_SIZE):
+                rows = slice(start, min(start + CHUNK_SIZE, len(X)))
+                out[rows] = self.basis_.transform(X[rows]) @ self.coef_.T
         else:
             mix = mixture_weights(X, self.centers_, self.sigma2)
             out = np.zeros((len(X), self.local_coefs_.shape[1]))
