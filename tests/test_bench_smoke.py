@@ -40,3 +40,30 @@ def test_bench_step1_robustness_smoke(tmp_path):
     assert "| configuration | groups at E_ns<1e-3 |" in report
     assert " nan " not in report.lower()
     assert np.isfinite(summary[["median_e_ns", "max_e_ns", "mean_e1", "mean_time"]]).all().all()
+
+
+STEP1_SCRIPT = SCRIPT.parent / "bench_step1.py"
+
+
+def test_bench_step1_smoke(tmp_path):
+    spec = importlib.util.spec_from_file_location("bench_step1", STEP1_SCRIPT)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    df, defaults, memory, text = bench.main([
+        "--sizes", "200", "400", "--centers", "4", "--max-iter", "50", "--budget", "5",
+        "--default-sizes", "300", "--memory-n", "500", "--memory-centers", "4",
+        "--memory-iter", "2", "--out-dir", str(tmp_path),
+    ])
+    for name in ["step1_scale.csv", "step1_scale_default_fit.csv", "step1_scale_memory.csv",
+                 "step1_scale.md", "step1_scale.png"]:
+        assert (tmp_path / name).is_file(), name
+    assert set(df.method) == {"ours", "floor", "fd_lm", "loop"}
+    assert len(df) == 2 * 4
+    ours = df[df.method == "ours"]
+    assert (ours.time_s > 0).all() and np.isfinite(ours.e1).all()
+    # the loop baseline is the same LM: same iterations and E1 up to round-off
+    loop = df[df.method == "loop"]
+    np.testing.assert_allclose(loop.e1.values, ours.e1.values, rtol=1e-6)
+    assert memory["peak_rss_mb"] > 0
+    assert (tmp_path / "step1_scale.md").read_text() == text
+    assert "## Targets" in text and "peak resident memory" in text
