@@ -28,7 +28,8 @@ seconds is run for a few iterations only (``probe``): its time per iteration
 is measured there, and its fit time is extrapolated as that times the
 iterations of ``ours`` (``loop``) or of the largest size where ``fd_lm`` ran to
 its end (``fd_lm``); such cells are marked ``~`` (extrapolated) in the table.
-``fd_lm`` is not run where MINPACK's n x n_params Jacobian would exceed 1 GB.
+``fd_lm`` is not run where MINPACK's n x n_params Jacobian would exceed 0.5 GB
+(its QR there would take minutes per iteration).
 ``loop`` is probed on the first 10000 samples above that size and scaled
 linearly (its cost per sample is constant). At n = 1440, M = 100 (the target
 point, one planar task space) ``fd_lm`` and ``loop`` always run to their end.
@@ -88,7 +89,7 @@ TARGET = (1440, 100)  # one planar task space (36 trajectories x 40 steps), 100 
 RCOND = 1e-10  # as the estimator (_nullspace._RCOND)
 KMEANS_SAMPLES = 20000
 LOOP_SAMPLES = 10000
-FD_MAX_BYTES = 1e9
+FD_MAX_BYTES = 5e8
 PROBE_ITER = 2
 
 
@@ -249,7 +250,10 @@ def measure_point(n, n_centers, args, fd_iters):
     max_iter = args.max_iter
     if per_iter * args.max_iter > args.budget:
         max_iter = max(PROBE_ITER, int(args.budget / per_iter))
-    t_ours, res = run_ours(Q, U, C0, eps2, max_iter)
+    if max_iter > PROBE_ITER or res.converged:
+        t_ours, res = run_ours(Q, U, C0, eps2, max_iter)
+    else:  # the budget allows no more than the probe: keep it
+        t_ours = t_probe
     budget_stop = max_iter < args.max_iter and not res.converged
     note = f"budget: max_iter={max_iter}" if budget_stop else res.message
     ours_iter = res.n_iter
@@ -278,9 +282,9 @@ def measure_point(n, n_centers, args, fd_iters):
     if n * p * 8 > FD_MAX_BYTES:
         rows.append(dict(base, method="fd_lm", time_s=np.nan, n_iter=0, time_per_iter_s=np.nan,
                          e1=np.nan, converged=False, extrapolated=False,
-                         note="not run: MINPACK's Jacobian > 1 GB"))
+                         note="not run: MINPACK's Jacobian > 0.5 GB"))
         return rows
-    t_probe, it_probe, _, _ = run_fd(Q, U, C0, eps2, PROBE_ITER)
+    t_probe, it_probe, _, _ = run_fd(Q, U, C0, eps2, 1)
     fd_per_iter = t_probe / it_probe
     expected_iter = fd_iters.get(n_centers, ours_iter)
     if target or fd_per_iter * expected_iter <= args.budget:
@@ -529,7 +533,7 @@ def plot(df, path):
 
     ms = sorted(df.M.unique())
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    styles = {"ours": "o-", "floor": "k--", "fd_lm": "s-", "loop": "^-"}
+    styles = {"ours": "o-", "floor": "--", "fd_lm": "s-", "loop": "^-"}
     labels = {"ours": "ours", "floor": "floor: one J^T J", "fd_lm": "(a) FD-LM (MINPACK)",
               "loop": "(b) per-sample loop"}
     colours = dict(zip(ms, ["C0", "C1", "C2", "C3"]))
