@@ -26,8 +26,8 @@ same start, in one process with one BLAS thread:
 Budget. A method whose full run at a grid point would exceed ``--budget``
 seconds is run for a few iterations only (``probe``): its time per iteration
 is measured there, and its fit time is extrapolated as that times the
-iterations of ``ours`` (``loop``) or of the largest size where ``fd_lm`` ran to
-its end (``fd_lm``); such cells are marked ``~`` (extrapolated) in the table.
+iterations of ``ours`` (``loop``, and ``fd_lm`` (``fd_lm``: MINPACK took 0.8-1.3x our iterations where both
+ran to their end); such cells are marked ``~`` (extrapolated) in the table.
 ``fd_lm`` is not run where MINPACK's n x n_params Jacobian would exceed 0.5 GB
 (its QR there would take minutes per iteration).
 ``loop`` is probed on the first 10000 samples above that size and scaled
@@ -286,7 +286,9 @@ def measure_point(n, n_centers, args, fd_iters):
         return rows
     t_probe, it_probe, _, _ = run_fd(Q, U, C0, eps2, 1)
     fd_per_iter = t_probe / it_probe
-    expected_iter = fd_iters.get(n_centers, ours_iter)
+    # MINPACK needed 0.8-1.3x our iterations wherever both ran to their end
+    # (step1_scale.csv); ours' count is the estimate for a run that did not.
+    expected_iter = ours_iter
     if target or fd_per_iter * expected_iter <= args.budget:
         t_fd, it_fd, e1_fd, ok = run_fd(Q, U, C0, eps2)
         fd_iters[n_centers] = it_fd
@@ -294,8 +296,7 @@ def measure_point(n, n_centers, args, fd_iters):
                          time_per_iter_s=t_fd / it_fd, e1=e1_fd, converged=ok,
                          extrapolated=False, note="MINPACK lmdif, default tolerances"))
     else:
-        source = (f"fd_lm's iterations at the largest n run, M={n_centers}"
-                  if n_centers in fd_iters else "ours' iterations")
+        source = "ours' iterations"
         rows.append(dict(base, method="fd_lm", time_s=fd_per_iter * expected_iter,
                          n_iter=expected_iter, time_per_iter_s=fd_per_iter, e1=np.nan,
                          converged=False, extrapolated=True,
@@ -404,7 +405,7 @@ def report(df, defaults, memory, args, command):
         ratio = lambda x: "-" if not np.isfinite(x.time_s) else (  # noqa: E731
             ("~" if x.extrapolated else "") + f"{x.time_s / o.time_s:.1f}x")
         lines.append(
-            f"| {n:.0e} | {m} | {o.n_params} | {fmt_time(o.time_s)} | {o.n_iter} "
+            f"| {n:,} | {m} | {o.n_params} | {fmt_time(o.time_s)} | {o.n_iter} "
             f"| {fmt_time(o.time_per_iter_s)} | {fmt_time(fl.time_s)} "
             f"| {o.time_per_iter_s / fl.time_s:.2f} | {fmt_time(a.time_s, a.extrapolated)} "
             f"| {a.n_iter if np.isfinite(a.time_s) else '-'} | {ratio(a)} "
@@ -442,9 +443,17 @@ def report(df, defaults, memory, args, command):
             f"(min {ratios.min():.2f}; target <= 3): "
             f"**{'met' if ratios.max() <= 3 else 'missed'}**"
         )
-    for m, g in df[(df.method == "ours") & (df.n >= 1e4)].groupby("M"):
+    ours_rows = df[(df.method == "ours") & (df.n >= 1e4)]
+    for m, g in ours_rows.groupby("M"):
         if len(g) < 2:
             continue
+        stopped = g[g.note.str.startswith("budget")]
+        if len(stopped):
+            checks.append(
+                f"- M = {m}: the fit time at n = "
+                + ", ".join(f"{n:,}" for n in stopped.n)
+                + " is of a run stopped by the time budget (a lower bound)"
+            )
         s_fit, s_iter = slope(g.n, g.time_s), slope(g.n, g.time_per_iter_s)
         ok = 0.8 <= s_fit <= 1.2
         checks.append(
@@ -579,6 +588,8 @@ def main(argv=None):
     parser.add_argument("--memory-centers", type=int, default=100)
     parser.add_argument("--memory-iter", type=int, default=3)
     parser.add_argument("--out-dir", default=str(DEFAULT_OUT))
+    parser.add_argument("--report-only", action="store_true",
+                        help="rebuild the md and png from the CSVs in --out-dir")
     parser.add_argument("--memory-child", type=int, nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.memory_child:
@@ -588,6 +599,10 @@ def main(argv=None):
         argv if argv is not None else sys.argv[1:])
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if args.report_only:
+        command = ("python benchmarks/bench_step1.py` (measurements); tables and plot "
+                   f"rebuilt from its CSVs by `{command.strip()}")
+        return write_reports(out, *load_results(out), args, command)
 
     rows, fd_iters = [], {}
     with threadpool_limits(limits=1, user_api="blas"):
@@ -605,7 +620,36 @@ def main(argv=None):
     if args.memory_n:
         memory = measure_memory(args.memory_n, args.memory_centers, args.memory_iter)
         pd.DataFrame([memory]).to_csv(out / "step1_scale_memory.csv", index=False)
-    text = report(df, defaults, memory, args, command.strip())
+    return write_reports(out, df, defaults, memory, args, command.strip())
+
+
+def load_results(out):
+    """The CSVs of a previous run (for ``--report-only``)."""
+    df = pd.read_csv(out / "step1_scale.csv", keep_default_na=False, na_values=[""])
+    df = extrapolate_fd(df)
+    df.to_csv(out / "step1_scale.csv", index=False)
+    defaults = pd.read_csv(out / "step1_scale_default_fit.csv")
+    path = out / "step1_scale_memory.csv"
+    memory = pd.read_csv(path).iloc[0].to_dict() if path.exists() else None
+    return df, defaults, memory
+
+
+def extrapolate_fd(df):
+    """Extrapolated FD-LM rows with ours' iterations (the rule of ``measure_point``)."""
+    df = df.copy()
+    ours = df[df.method == "ours"].set_index(["n", "M"]).n_iter
+    rows = (df.method == "fd_lm") & df.extrapolated.astype(bool)
+    for i in df.index[rows]:
+        it = int(ours.loc[(df.at[i, "n"], df.at[i, "M"])])
+        df.at[i, "n_iter"] = it
+        df.at[i, "time_s"] = df.at[i, "time_per_iter_s"] * it
+        df.at[i, "note"] = re.sub(r"time = per iteration x .*", "time = per iteration x ours' "
+                                  "iterations", df.at[i, "note"])
+    return df
+
+
+def write_reports(out, df, defaults, memory, args, command):
+    text = report(df, defaults, memory, args, command)
     (out / "step1_scale.md").write_text(text)
     plot(df, out / "step1_scale.png")
     print(text)
