@@ -204,7 +204,7 @@ class LMResult:
     e1 : float
         Final weighted E1 (data term only).
     objective : float
-        Final objective, E1 plus the ridge term.
+        Final objective, E1 plus the penalty term.
     n_iter : int
         Number of Jacobian evaluations (outer iterations).
     converged : bool
@@ -238,7 +238,7 @@ def levenberg_marquardt_e1(
     lam0=None,
     chunk_size=CHUNK_SIZE,
 ):
-    """Minimise ``sum_n w_n r_n^2 + sum_ij penalty_j C_ij^2`` over ``C``.
+    """Minimise ``sum_n w_n r_n^2 + sum_i C_i P C_i^T`` over ``C``.
 
     The model is ``v_n = C q_n`` with orthonormal features ``q_n`` (rows of
     ``Q``). Damping is ``lambda I`` with Nielsen's update of ``lambda``.
@@ -253,8 +253,11 @@ def levenberg_marquardt_e1(
         Initial coefficients.
     weights : ndarray of shape (n_samples,), default=None
         Sample weights.
-    penalty : ndarray of shape (rank,), default=None
-        Per-feature ridge penalty on the coefficients.
+    penalty : ndarray of shape (rank,) or (rank, rank), default=None
+        Quadratic penalty ``P`` on the coefficients, the same for every output
+        row ``C_i``: a vector is a per-feature ridge (``P = diag(penalty)``), a
+        symmetric positive semi-definite matrix any other quadratic form (for
+        instance a roughness penalty).
     eps2 : float, default=0.0
         Squared smoothing scale of the residual at ``v = 0``.
     max_iter : int, default=200
@@ -278,14 +281,31 @@ def levenberg_marquardt_e1(
     d, rank = C0.shape
     n_params = d * rank
     pen = np.zeros(rank) if penalty is None else np.asarray(penalty, dtype=float)
-    pen_flat = np.tile(pen, d)
+    if pen.ndim == 1:
+        pen_flat = np.tile(pen, d)
+        pen_hess = None
+
+        def penalty_value(C):
+            return float(pen_flat @ (C.ravel() ** 2))
+
+        def penalty_grad(C):
+            return pen_flat * C.ravel()
+    else:
+        # Block-diagonal Hessian kron(I_d, P) in the row-major order of C.
+        pen_hess = np.kron(np.eye(d), pen)
+
+        def penalty_value(C):
+            return float(np.einsum("ij,jk,ik->", C, pen, C))
+
+        def penalty_grad(C):
+            return (C @ pen).ravel()
     scale = float(np.einsum("ij,ij->", U, U) if weights is None else weights @ (U * U).sum(1))
     tiny = 1e-30 * max(scale, np.finfo(float).tiny)
 
     C = np.array(C0, dtype=float)
     V = Q @ C.T
     e1 = e1_value(V, U, eps2, weights)
-    objective = e1 + float(pen_flat @ (C.ravel() ** 2))
+    objective = e1 + penalty_value(C)
     lam = lam0
     nu = 2.0
     history = []
@@ -294,8 +314,11 @@ def levenberg_marquardt_e1(
             return LMResult(C, e1, objective, n_iter - 1, True, "objective is zero", lam)
         r, G = e1_residuals(V, U, eps2)
         H = khatri_rao_gram(G, Q, weights, chunk_size=chunk_size)
-        grad = khatri_rao_rhs(G, Q, r, weights).ravel() + pen_flat * C.ravel()
-        H[np.diag_indices(n_params)] += pen_flat
+        grad = khatri_rao_rhs(G, Q, r, weights).ravel() + penalty_grad(C)
+        if pen_hess is None:
+            H[np.diag_indices(n_params)] += pen_flat
+        else:
+            H += pen_hess
         col_norms = np.sqrt(np.clip(np.diag(H), 0.0, None))
         cosine = np.abs(grad) / (col_norms * np.sqrt(objective) + tiny)
         if cosine.max() <= tol:
@@ -307,7 +330,7 @@ def levenberg_marquardt_e1(
             C_new = C + step.reshape(d, rank)
             V_new = Q @ C_new.T
             e1_new = e1_value(V_new, U, eps2, weights)
-            objective_new = e1_new + float(pen_flat @ (C_new.ravel() ** 2))
+            objective_new = e1_new + penalty_value(C_new)
             # Reduction predicted by the quadratic model ||r + J step||^2 + pen.
             predicted = -(2.0 * step @ grad + step @ (H @ step))
             actual = objective - objective_new

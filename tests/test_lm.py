@@ -107,3 +107,50 @@ def test_lm_reports_iteration_limit():
     U = rng.normal(size=(100, 2))
     res = levenberg_marquardt_e1(F, U, (F.T @ U).T, max_iter=2, tol=0.0)
     assert not res.converged and res.n_iter == 2
+
+
+def _objective(Q, U, C, P):
+    return e1_value(Q @ C.T, U, 0.0) + float(np.einsum("ij,jk,ik->", C, P, C))
+
+
+def test_matrix_penalty_solution_is_stationary():
+    # At the returned coefficients the gradient of E1 + sum_i C_i P C_i^T
+    # (central finite differences of the objective itself) vanishes: the
+    # penalty's gradient and Hessian in the LM are those of that objective.
+    rng = np.random.default_rng(5)
+    Q = Orthonormal(rng.normal(size=(80, 6))).Q
+    V = Q @ rng.normal(size=(3, 6)).T
+    T = rng.normal(size=(80, 3))
+    U = V + T - ((T * V).sum(1) / (V * V).sum(1))[:, None] * V  # ns = V, ts orthogonal
+    B = rng.normal(size=(6, 6))
+    P = 0.5 * B @ B.T
+    C0 = (Q.T @ U).T
+    res = levenberg_marquardt_e1(Q, U, C0, penalty=P, max_iter=500, tol=1e-14)
+    assert np.isclose(res.objective, _objective(Q, U, res.coef, P), rtol=1e-12)
+    h = 1e-6
+    grad = np.zeros(res.coef.size)
+    for k in range(res.coef.size):
+        dC = np.zeros(res.coef.size)
+        dC[k] = h
+        dC = dC.reshape(res.coef.shape)
+        grad[k] = (_objective(Q, U, res.coef + dC, P) - _objective(Q, U, res.coef - dC, P)) / (2 * h)
+    # relative to the gradient at the start, which is far from zero
+    grad0 = np.zeros(res.coef.size)
+    for k in range(res.coef.size):
+        dC = np.zeros(res.coef.size)
+        dC[k] = h
+        dC = dC.reshape(res.coef.shape)
+        grad0[k] = (_objective(Q, U, C0 + dC, P) - _objective(Q, U, C0 - dC, P)) / (2 * h)
+    assert np.linalg.norm(grad) < 1e-4 * np.linalg.norm(grad0)
+
+
+def test_diagonal_matrix_penalty_equals_vector_penalty():
+    rng = np.random.default_rng(6)
+    Q = Orthonormal(rng.normal(size=(60, 5))).Q
+    U = rng.normal(size=(60, 2))
+    pen = rng.uniform(0.1, 1.0, size=5)
+    C0 = (Q.T @ U).T
+    a = levenberg_marquardt_e1(Q, U, C0, penalty=pen, max_iter=50)
+    b = levenberg_marquardt_e1(Q, U, C0, penalty=np.diag(pen), max_iter=50)
+    np.testing.assert_allclose(a.coef, b.coef, rtol=1e-9, atol=1e-12)
+    assert a.n_iter == b.n_iter
