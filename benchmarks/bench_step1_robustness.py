@@ -83,14 +83,18 @@ KINDS = {
     ),
 }
 
-# Estimator configurations: name -> (init, n_restarts).
+# Estimator configurations: name -> (init, n_restarts, smoothing).
 ESTIMATOR_CONFIGS = {
-    "toolbox-like (direct, 0 restarts)": ("direct", 0),
-    "direct + 8 restarts": ("direct", 8),
-    "differences only": ("differences", 0),
-    "auto": ("auto", 0),
-    "auto + 4 restarts (default)": ("auto", 4),
-    "auto + 8 restarts": ("auto", 8),
+    "toolbox-like (direct, 0 restarts)": ("direct", 0, 0.0),
+    "direct + 8 restarts": ("direct", 8, 0.0),
+    "differences only": ("differences", 0, 0.0),
+    "auto": ("auto", 0, 0.0),
+    "auto + 4 restarts (default)": ("auto", 4, 0.0),
+    "auto + 8 restarts": ("auto", 8, 0.0),
+    "auto + 4 restarts, smoothing=1e-7": ("auto", 4, 1e-7),
+    "auto + 4 restarts, smoothing=3e-7": ("auto", 4, 3e-7),
+    "auto + 4 restarts, smoothing=1e-6": ("auto", 4, 1e-6),
+    "auto + 4 restarts, smoothing=3e-6": ("auto", 4, 3e-6),
 }
 RAW = "raw features (direct)"
 ORACLE = "oracle: LM from LS fit of true ns"
@@ -104,6 +108,10 @@ ALIASES = {
     "auto": "auto",
     "auto4": "auto + 4 restarts (default)",
     "auto8": "auto + 8 restarts",
+    "smooth1e-7": "auto + 4 restarts, smoothing=1e-7",
+    "smooth3e-7": "auto + 4 restarts, smoothing=3e-7",
+    "smooth1e-6": "auto + 4 restarts, smoothing=1e-6",
+    "smooth3e-6": "auto + 4 restarts, smoothing=3e-6",
     "raw": RAW,
     "oracle": ORACLE,
     "reference": REFERENCE,
@@ -138,9 +146,10 @@ def _group_row(U, ns, V, n_iter, converged):
     )
 
 
-def _run_estimator(data, basis, seed, init, n_restarts):
+def _run_estimator(data, basis, seed, init, n_restarts, smoothing):
     est = NullspaceComponentRegressor(
-        basis, init=init, n_restarts=n_restarts, max_iter=MAX_ITER, n_jobs=1, random_state=seed
+        basis, init=init, n_restarts=n_restarts, smoothing=smoothing, max_iter=MAX_ITER,
+        n_jobs=1, random_state=seed,
     )
     start, cpu = time.perf_counter(), time.process_time()
     est.fit(data.X, data.U, groups=data.groups)
@@ -193,8 +202,8 @@ def run_problem(kind, index, configs):
         n_groups = len(np.unique(data.groups))
         for config in configs:
             if config in ESTIMATOR_CONFIGS:
-                init, n_restarts = ESTIMATOR_CONFIGS[config]
-                rows, elapsed = _run_estimator(data, basis, seed, init, n_restarts)
+                init, n_restarts, smoothing = ESTIMATOR_CONFIGS[config]
+                rows, elapsed = _run_estimator(data, basis, seed, init, n_restarts, smoothing)
             else:
                 rows, elapsed = _run_direct_lm(data, basis, config)
             for label, row in rows:

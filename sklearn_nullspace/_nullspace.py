@@ -73,6 +73,9 @@ _MIN_WEIGHT = 1e-6
 # the training states barely excite would need huge weights and extrapolate
 # wildly between samples.
 _RCOND = 1e-10
+# Finite-difference step of the curvature penalty, relative to the spread of
+# each state coordinate.
+_CURVATURE_STEP = 1e-3
 # Samples per block in the local-differences estimate.
 _NEIGHBOUR_BLOCK = 8192
 # LM iterations every start gets before the best are continued (robustness
@@ -130,16 +133,86 @@ def local_nullspace_targets(X, U, rank, n_neighbors=30):
     return out
 
 
-class _Subproblem:
-    """One weighted E1 fit: orthonormal features, actions, weights, penalty."""
+def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
+    """Gram matrix of the second derivatives of the orthonormal features.
 
-    def __init__(self, features, U, weights, alpha, rcond):
+    ``sum_n sum_kl ||d^2 q(x_n) / dx_k dx_l||^2`` as a quadratic form: with
+    ``v(x) = C q(x)``, ``sum_i C_i P C_i^T`` is the summed squared Frobenius
+    norm of the Hessians of the components of ``v`` at the training states (a
+    thin-plate-like roughness). Derivatives are central finite differences of
+    ``transform``, so any feature map works; the step is ``rel_step`` times
+    each state coordinate's standard deviation.
+
+    Parameters
+    ----------
+    transform : callable
+        The fitted feature map, ``transform(X) -> (n_samples, m)``.
+    X : ndarray of shape (n_samples, n_features)
+        Training states.
+    ortho : Orthonormal
+        The orthonormalised features of ``transform(X)``.
+    rel_step : float
+        Relative finite-difference step.
+
+    Returns
+    -------
+    P : ndarray of shape (rank, rank)
+    """
+    n, dim = X.shape
+    std = X.std(axis=0)
+    h = rel_step * np.where(std > 0, std, 1.0)
+
+    def q(Z):
+        return (transform(Z) @ ortho.V) / ortho.svals
+
+    def shifted(k, a, l=None, b=0):
+        Z = X.copy()
+        Z[:, k] += a * h[k]
+        if l is not None:
+            Z[:, l] += b * h[l]
+        return q(Z)
+
+    P = np.zeros((ortho.rank, ortho.rank))
+    centre = ortho.Q
+    for k in range(dim):
+        D = (shifted(k, 1) - 2.0 * centre + shifted(k, -1)) / h[k] ** 2
+        P += D.T @ D
+        for l in range(k + 1, dim):
+            D = (
+                shifted(k, 1, l, 1) - shifted(k, 1, l, -1) - shifted(k, -1, l, 1)
+                + shifted(k, -1, l, -1)
+            ) / (4.0 * h[k] * h[l])
+            P += 2.0 * (D.T @ D)  # d2/dkdl and d2/dldk
+    return P
+
+
+class _Subproblem:
+    """One weighted E1 fit: orthonormal features, actions, weights, penalty.
+
+    ``curvature`` is ``None`` or a callable returning the curvature Gram
+    matrix of the orthonormal features (:func:`curvature_gram`) given the
+    basis; with ``smoothing > 0`` it is added to the penalty of the
+    refinement runs (``refine=True``), normalised to a mean eigenvalue of one
+    and scaled by ``smoothing`` times the actions' sum of squares. The search
+    over starts uses the ridge penalty alone.
+    """
+
+    def __init__(self, features, U, weights, alpha, rcond, smoothing=0.0, curvature=None):
         self.basis = Orthonormal(features, weights, rcond=rcond)
         self.U = U
         self.weights = weights
         self.penalty = alpha / self.basis.svals**2 if alpha > 0 else None
         w = np.ones(len(U)) if weights is None else weights
         self.scale = float(w @ (U * U).sum(axis=1))
+        self.refine_penalty = None
+        if smoothing > 0 and curvature is not None:
+            P = curvature(self.basis)
+            mean_eig = np.trace(P) / len(P)
+            if mean_eig > 0:
+                P = smoothing * self.scale * P / mean_eig
+                if self.penalty is not None:
+                    P[np.diag_indices_from(P)] += self.penalty
+                self.refine_penalty = P
         mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
         self.eps2 = 1e-12 * mean_sq
 
@@ -148,21 +221,21 @@ class _Subproblem:
         Tw = T if self.weights is None else T * self.weights[:, None]
         return (self.basis.Q.T @ Tw).T
 
-    def run(self, C0, max_iter, tol, lam0=None):
+    def run(self, C0, max_iter, tol, lam0=None, refine=False):
         # One BLAS thread per run: the matrices are small (d*m <= a few hundred),
         # where OpenBLAS threads only cost -- 70x slower Cholesky when the cores
         # are busy -- and parallelism comes from running starts side by side.
         # It also makes the result independent of n_jobs bit for bit.
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._run(C0, max_iter, tol, lam0)
+            return self._run(C0, max_iter, tol, lam0, refine)
 
-    def _run(self, C0, max_iter, tol, lam0):
+    def _run(self, C0, max_iter, tol, lam0, refine=False):
         return levenberg_marquardt_e1(
             self.basis.Q,
             self.U,
             C0,
             weights=self.weights,
-            penalty=self.penalty,
+            penalty=self.refine_penalty if refine else self.penalty,
             eps2=self.eps2,
             max_iter=max_iter,
             tol=tol,
@@ -226,6 +299,16 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         problem kind at about 60 % of the cost.
     alpha : float, default=0.0
         Ridge penalty ``alpha * ||W||^2``.
+    smoothing : float, default=0.0
+        Curvature penalty of the parametric model: ``smoothing`` times the
+        squared norm of the actions times the summed squared second
+        derivatives of ``v`` at the training states, the latter normalised so
+        that a unit-norm coefficient direction costs one on average
+        (:func:`curvature_gram`). E1 hardly constrains ``v`` where a single
+        trajectory passes (any ``v`` on the sphere ``v . (u - v) = 0`` fits one
+        sample), and the fit uses that freedom to absorb the basis' misfit
+        elsewhere; the penalty chooses the smoothest ``v`` there instead. No
+        effect with ``model="local_linear"``.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10
@@ -289,6 +372,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         "init": [StrOptions({"auto", "direct", "differences"})],
         "n_restarts": [Interval(numbers.Integral, 0, None, closed="left")],
         "alpha": [Interval(numbers.Real, 0, None, closed="left")],
+        "smoothing": [Interval(numbers.Real, 0, None, closed="left")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
         "tol": [Interval(numbers.Real, 0, None, closed="left")],
         "n_jobs": [numbers.Integral, None],
@@ -305,6 +389,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         init="auto",
         n_restarts=4,
         alpha=0.0,
+        smoothing=0.0,
         max_iter=300,
         tol=1e-10,
         n_jobs=None,
@@ -317,6 +402,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.init = init
         self.n_restarts = n_restarts
         self.alpha = alpha
+        self.smoothing = smoothing
         self.max_iter = max_iter
         self.tol = tol
         self.n_jobs = n_jobs
@@ -365,7 +451,14 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                         f"{features.shape[1]} basis functions of its model."
                     )
                 locals_[label] = basis
-                problems.append((_Subproblem(features, Ug, None, self.alpha, _RCOND), targets))
+
+                def curvature(ortho, transform=basis.transform, Xg=Xg):
+                    return curvature_gram(transform, Xg, ortho)
+
+                sub = _Subproblem(
+                    features, Ug, None, self.alpha, _RCOND, self.smoothing, curvature
+                )
+                problems.append((sub, targets))
                 owners.append((label, 0))
             else:
                 centers = place_centers(Xg, self.sigma2)
@@ -384,6 +477,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
 
         starts = [self._starts(sub, targets, rng) for sub, targets in problems]
         results = self._run_starts([p for p, _ in problems], starts)
+        results = self._refine([p for p, _ in problems], results)
         self._store(X, U, groups, problems, owners, results, locals_)
         return self
 
@@ -452,6 +546,29 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 res.n_iter += screen_iter
                 by_problem[i][j] = res
         return [min(runs, key=lambda r: r.objective) for runs in by_problem]
+
+    def _refine(self, subs, results):
+        """Continue each kept fit with the curvature penalty (``smoothing > 0``).
+
+        A refinement, not a search: run on every start, the penalty changed
+        which basin the start search ended in (toy sinusoidal problems: E1 50x
+        higher on one group of 40); from the kept fit it only settles the
+        directions E1 leaves free.
+        """
+        todo = [i for i, sub in enumerate(subs) if sub.refine_penalty is not None]
+        if not todo:
+            return results
+        parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
+        refined = parallel(
+            delayed(subs[i].run)(results[i].coef, self.max_iter, self.tol, refine=True)
+            for i in todo
+        )
+        results = list(results)
+        for i, res in zip(todo, refined):
+            res.n_iter += results[i].n_iter
+            res.converged = res.converged and results[i].converged
+            results[i] = res
+        return results
 
     def _store(self, X, U, groups, problems, owners, results, locals_):
         n_groups = len(self.groups_)

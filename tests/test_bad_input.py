@@ -361,6 +361,7 @@ INVALID = [
     (NullspaceComponentRegressor, {"init": "random"}, "init"),
     (NullspaceComponentRegressor, {"sigma2": 0.0}, "sigma2"),
     (NullspaceComponentRegressor, {"alpha": -1.0}, "alpha"),
+    (NullspaceComponentRegressor, {"smoothing": -1.0}, "smoothing"),
     (NullspaceComponentRegressor, {"max_iter": 0}, "max_iter"),
     (NullspaceComponentRegressor, {"tol": -1.0}, "tol"),
     (NullspaceComponentRegressor, {"basis": "rbf"}, "basis"),

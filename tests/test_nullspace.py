@@ -41,3 +41,19 @@ def test_exact_start_skips_restarts(attractor_demos, monkeypatch):
     est.fit(d["X"][mask], d["U"][mask])
     assert est.training_error_[0] < 1e-20
     assert len(calls) <= 2  # direct + one local-differences start (d = 2)
+
+
+def test_curvature_gram_is_the_summed_squared_hessian():
+    # Quadratic features in 2-D: v(x) = C q(x) has a constant Hessian per
+    # output, so sum_i C_i P C_i^T = n * sum_i ||Hess v_i||_F^2 exactly.
+    from sklearn.preprocessing import PolynomialFeatures
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, size=(50, 2))
+    poly = PolynomialFeatures(2).fit(X)
+    ortho = step1.Orthonormal(poly.transform(X))
+    P = step1.curvature_gram(poly.transform, X, ortho)
+    W = rng.normal(size=(3, 6))  # weights on (1, x1, x2, x1^2, x1 x2, x2^2)
+    C = ortho.from_weights(W)
+    hess_sq = ((2 * W[:, 3]) ** 2 + 2 * W[:, 4] ** 2 + (2 * W[:, 5]) ** 2).sum()
+    np.testing.assert_allclose(np.einsum("ij,jk,ik->", C, P, C), len(X) * hess_sq, rtol=1e-5)
