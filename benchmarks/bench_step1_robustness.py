@@ -16,7 +16,8 @@ Problem kinds (paper protocol, 40 trajectories x 40 steps per group):
   the basis per group; its k-means seed is fixed per problem, so every
   configuration sees the same centres).
 
-Configurations: the estimator with several ``init`` / ``n_restarts`` settings,
+Configurations: the estimator with several ``init`` / ``n_restarts`` / ``smoothing``
+settings (``smoothing=0`` unless the name says otherwise),
 plus three that call the LM core directly:
 
 - ``raw features (direct)``: ``levenberg_marquardt_e1`` on the raw
@@ -89,10 +90,10 @@ ESTIMATOR_CONFIGS = {
     "direct + 8 restarts": ("direct", 8, 0.0),
     "differences only": ("differences", 0, 0.0),
     "auto": ("auto", 0, 0.0),
-    "auto + 4 restarts (default)": ("auto", 4, 0.0),
+    "auto + 4 restarts, no smoothing": ("auto", 4, 0.0),
     "auto + 8 restarts": ("auto", 8, 0.0),
     "auto + 4 restarts, smoothing=1e-7": ("auto", 4, 1e-7),
-    "auto + 4 restarts, smoothing=3e-7": ("auto", 4, 3e-7),
+    "auto + 4 restarts, smoothing=3e-7 (default)": ("auto", 4, 3e-7),
     "auto + 4 restarts, smoothing=1e-6": ("auto", 4, 1e-6),
     "auto + 4 restarts, smoothing=3e-6": ("auto", 4, 3e-6),
 }
@@ -106,10 +107,10 @@ ALIASES = {
     "direct8": "direct + 8 restarts",
     "differences": "differences only",
     "auto": "auto",
-    "auto4": "auto + 4 restarts (default)",
+    "auto4": "auto + 4 restarts, no smoothing",
     "auto8": "auto + 8 restarts",
     "smooth1e-7": "auto + 4 restarts, smoothing=1e-7",
-    "smooth3e-7": "auto + 4 restarts, smoothing=3e-7",
+    "smooth3e-7": "auto + 4 restarts, smoothing=3e-7 (default)",
     "smooth1e-6": "auto + 4 restarts, smoothing=1e-6",
     "smooth3e-6": "auto + 4 restarts, smoothing=3e-6",
     "raw": RAW,

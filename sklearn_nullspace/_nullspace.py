@@ -76,6 +76,9 @@ _RCOND = 1e-10
 # Finite-difference step of the curvature penalty, relative to the spread of
 # each state coordinate.
 _CURVATURE_STEP = 1e-3
+# Mean squared second derivative per unit-norm direction, relative to
+# n_features^2 / var(x)^2, below which the features count as uncurved.
+_CURVATURE_NOISE = 1e-8
 # Samples per block in the local-differences estimate.
 _NEIGHBOUR_BLOCK = 8192
 # LM iterations every start gets before the best are continued (robustness
@@ -157,6 +160,8 @@ def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
     Returns
     -------
     P : ndarray of shape (rank, rank)
+        Zero when the features have no curvature above the finite-difference
+        noise (e.g. features linear in ``x``).
     """
     n, dim = X.shape
     std = X.std(axis=0)
@@ -183,6 +188,12 @@ def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
                 + shifted(k, -1, l, -1)
             ) / (4.0 * h[k] * h[l])
             P += 2.0 * (D.T @ D)  # d2/dkdl and d2/dldk
+    # Features linear in x leave only finite-difference noise (relative
+    # ~1e-10 for the second differences): report no curvature, or the
+    # normalisation in _Subproblem would blow the noise up to a random penalty.
+    scale = dim**2 / max(float(np.mean(std**2)), np.finfo(float).tiny) ** 2
+    if np.trace(P) <= _CURVATURE_NOISE * scale * ortho.rank:
+        P[:] = 0.0
     return P
 
 
@@ -299,7 +310,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         problem kind at about 60 % of the cost.
     alpha : float, default=0.0
         Ridge penalty ``alpha * ||W||^2``.
-    smoothing : float, default=0.0
+    smoothing : float, default=3e-7
         Curvature penalty of the parametric model: ``smoothing`` times the
         squared norm of the actions times the summed squared second
         derivatives of ``v`` at the training states, the latter normalised so
@@ -308,7 +319,12 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         trajectory passes (any ``v`` on the sphere ``v . (u - v) = 0`` fits one
         sample), and the fit uses that freedom to absorb the basis' misfit
         elsewhere; the penalty chooses the smoothest ``v`` there instead. No
-        effect with ``model="local_linear"``.
+        effect with ``model="local_linear"``. The penalty refines the fit
+        kept by the start search (the search itself is unpenalised). In
+        ``benchmarks/bench_step1_robustness.py`` 3e-7 halved the median E_ns
+        of the planar arm (4.2e-3 to 2.0e-3, 19 instead of 13 of 60 groups
+        below 1e-3) and left the toy problems unchanged; 1e-6 biased the
+        well-determined fits more, 0 turns it off.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10
@@ -389,7 +405,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         init="auto",
         n_restarts=4,
         alpha=0.0,
-        smoothing=0.0,
+        smoothing=3e-7,
         max_iter=300,
         tol=1e-10,
         n_jobs=None,

@@ -57,3 +57,21 @@ def test_curvature_gram_is_the_summed_squared_hessian():
     C = ortho.from_weights(W)
     hess_sq = ((2 * W[:, 3]) ** 2 + 2 * W[:, 4] ** 2 + (2 * W[:, 5]) ** 2).sum()
     np.testing.assert_allclose(np.einsum("ij,jk,ik->", C, P, C), len(X) * hess_sq, rtol=1e-5)
+
+
+def test_default_smoothing_beats_none_on_planar_task_space():
+    # One planar task space (xy, seed 3001 of the robustness benchmark): E1
+    # leaves v nearly free where a single trajectory passes, and the
+    # unpenalised fit spends that freedom on the basis' misfit (E_ns 8.8e-4);
+    # the default curvature refinement brings it to 1.5e-4.
+    from sklearn_nullspace import RBFFeatures
+    from sklearn_nullspace.datasets import make_planar_arm
+
+    data = make_planar_arm(task_spaces=("xy",), random_state=3001)
+    errors = {}
+    for name, params in (("none", {"smoothing": 0.0}), ("default", {})):
+        est = NullspaceComponentRegressor(
+            RBFFeatures(36, random_state=3001), random_state=3001, **params
+        ).fit(data.X, data.U)
+        errors[name] = nullspace_error(data.ns, est.predict(data.X))
+    assert errors["default"] < 0.5 * errors["none"]
