@@ -16,7 +16,8 @@ Problem kinds (paper protocol, 40 trajectories x 40 steps per group):
   the basis per group; its k-means seed is fixed per problem, so every
   configuration sees the same centres).
 
-Configurations: the estimator with several ``init`` / ``n_restarts`` settings,
+Configurations: the estimator with several ``init`` / ``n_restarts`` / ``smoothing``
+settings (``smoothing=0`` unless the name says otherwise),
 plus three that call the LM core directly:
 
 - ``raw features (direct)``: ``levenberg_marquardt_e1`` on the raw
@@ -83,14 +84,18 @@ KINDS = {
     ),
 }
 
-# Estimator configurations: name -> (init, n_restarts).
+# Estimator configurations: name -> (init, n_restarts, smoothing).
 ESTIMATOR_CONFIGS = {
-    "toolbox-like (direct, 0 restarts)": ("direct", 0),
-    "direct + 8 restarts": ("direct", 8),
-    "differences only": ("differences", 0),
-    "auto": ("auto", 0),
-    "auto + 4 restarts (default)": ("auto", 4),
-    "auto + 8 restarts": ("auto", 8),
+    "toolbox-like (direct, 0 restarts)": ("direct", 0, 0.0),
+    "direct + 8 restarts": ("direct", 8, 0.0),
+    "differences only": ("differences", 0, 0.0),
+    "auto": ("auto", 0, 0.0),
+    "auto + 4 restarts, no smoothing": ("auto", 4, 0.0),
+    "auto + 8 restarts": ("auto", 8, 0.0),
+    "auto + 4 restarts, smoothing=1e-7": ("auto", 4, 1e-7),
+    "auto + 4 restarts, smoothing=3e-7 (default)": ("auto", 4, 3e-7),
+    "auto + 4 restarts, smoothing=1e-6": ("auto", 4, 1e-6),
+    "auto + 4 restarts, smoothing=3e-6": ("auto", 4, 3e-6),
 }
 RAW = "raw features (direct)"
 ORACLE = "oracle: LM from LS fit of true ns"
@@ -102,8 +107,12 @@ ALIASES = {
     "direct8": "direct + 8 restarts",
     "differences": "differences only",
     "auto": "auto",
-    "auto4": "auto + 4 restarts (default)",
+    "auto4": "auto + 4 restarts, no smoothing",
     "auto8": "auto + 8 restarts",
+    "smooth1e-7": "auto + 4 restarts, smoothing=1e-7",
+    "smooth3e-7": "auto + 4 restarts, smoothing=3e-7 (default)",
+    "smooth1e-6": "auto + 4 restarts, smoothing=1e-6",
+    "smooth3e-6": "auto + 4 restarts, smoothing=3e-6",
     "raw": RAW,
     "oracle": ORACLE,
     "reference": REFERENCE,
@@ -138,9 +147,10 @@ def _group_row(U, ns, V, n_iter, converged):
     )
 
 
-def _run_estimator(data, basis, seed, init, n_restarts):
+def _run_estimator(data, basis, seed, init, n_restarts, smoothing):
     est = NullspaceComponentRegressor(
-        basis, init=init, n_restarts=n_restarts, max_iter=MAX_ITER, n_jobs=1, random_state=seed
+        basis, init=init, n_restarts=n_restarts, smoothing=smoothing, max_iter=MAX_ITER,
+        n_jobs=1, random_state=seed,
     )
     start, cpu = time.perf_counter(), time.process_time()
     est.fit(data.X, data.U, groups=data.groups)
@@ -193,8 +203,8 @@ def run_problem(kind, index, configs):
         n_groups = len(np.unique(data.groups))
         for config in configs:
             if config in ESTIMATOR_CONFIGS:
-                init, n_restarts = ESTIMATOR_CONFIGS[config]
-                rows, elapsed = _run_estimator(data, basis, seed, init, n_restarts)
+                init, n_restarts, smoothing = ESTIMATOR_CONFIGS[config]
+                rows, elapsed = _run_estimator(data, basis, seed, init, n_restarts, smoothing)
             else:
                 rows, elapsed = _run_direct_lm(data, basis, config)
             for label, row in rows:

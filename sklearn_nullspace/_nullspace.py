@@ -73,6 +73,12 @@ _MIN_WEIGHT = 1e-6
 # the training states barely excite would need huge weights and extrapolate
 # wildly between samples.
 _RCOND = 1e-10
+# Finite-difference step of the curvature penalty, relative to the spread of
+# each state coordinate.
+_CURVATURE_STEP = 1e-3
+# Mean squared second derivative per unit-norm direction, relative to
+# n_features^2 / var(x)^2, below which the features count as uncurved.
+_CURVATURE_NOISE = 1e-8
 # Samples per block in the local-differences estimate and in predict.
 _NEIGHBOUR_BLOCK = 8192
 _PREDICT_BLOCK = 8192
@@ -138,10 +144,80 @@ def local_nullspace_targets(X, U, rank, n_neighbors=30):
     return outs[0] if isinstance(rank, numbers.Integral) else outs
 
 
-class _Subproblem:
-    """One weighted E1 fit: orthonormal features, actions, weights, penalty."""
+def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
+    """Gram matrix of the second derivatives of the orthonormal features.
 
-    def __init__(self, features, U, weights, alpha, rcond, owned=True):
+    ``sum_n sum_kl ||d^2 q(x_n) / dx_k dx_l||^2`` as a quadratic form: with
+    ``v(x) = C q(x)``, ``sum_i C_i P C_i^T`` is the summed squared Frobenius
+    norm of the Hessians of the components of ``v`` at the training states (a
+    thin-plate-like roughness). Derivatives are central finite differences of
+    ``transform``, so any feature map works; the step is ``rel_step`` times
+    each state coordinate's standard deviation.
+
+    Parameters
+    ----------
+    transform : callable
+        The fitted feature map, ``transform(X) -> (n_samples, m)``.
+    X : ndarray of shape (n_samples, n_features)
+        Training states.
+    ortho : Orthonormal
+        The orthonormalised features of ``transform(X)``.
+    rel_step : float
+        Relative finite-difference step.
+
+    Returns
+    -------
+    P : ndarray of shape (rank, rank)
+        Zero when the features have no curvature above the finite-difference
+        noise (e.g. features linear in ``x``).
+    """
+    n, dim = X.shape
+    std = X.std(axis=0)
+    h = rel_step * np.where(std > 0, std, 1.0)
+
+    def q(Z):
+        return (transform(Z) @ ortho.V) / ortho.svals
+
+    def shifted(k, a, l=None, b=0):
+        Z = X.copy()
+        Z[:, k] += a * h[k]
+        if l is not None:
+            Z[:, l] += b * h[l]
+        return q(Z)
+
+    P = np.zeros((ortho.rank, ortho.rank))
+    centre = ortho.Q
+    for k in range(dim):
+        D = (shifted(k, 1) - 2.0 * centre + shifted(k, -1)) / h[k] ** 2
+        P += D.T @ D
+        for l in range(k + 1, dim):
+            D = (
+                shifted(k, 1, l, 1) - shifted(k, 1, l, -1) - shifted(k, -1, l, 1)
+                + shifted(k, -1, l, -1)
+            ) / (4.0 * h[k] * h[l])
+            P += 2.0 * (D.T @ D)  # d2/dkdl and d2/dldk
+    # Features linear in x leave only finite-difference noise (relative
+    # ~1e-10 for the second differences): report no curvature, or the
+    # normalisation in _Subproblem would blow the noise up to a random penalty.
+    scale = dim**2 / max(float(np.mean(std**2)), np.finfo(float).tiny) ** 2
+    if np.trace(P) <= _CURVATURE_NOISE * scale * ortho.rank:
+        P[:] = 0.0
+    return P
+
+
+class _Subproblem:
+    """One weighted E1 fit: orthonormal features, actions, weights, penalty.
+
+    ``curvature`` is ``None`` or a callable returning the curvature Gram
+    matrix of the orthonormal features (:func:`curvature_gram`) given the
+    basis; with ``smoothing > 0`` it is added to the penalty of the
+    refinement runs (``refine=True``), normalised to a mean eigenvalue of one
+    and scaled by ``smoothing`` times the actions' sum of squares. The search
+    over starts uses the ridge penalty alone.
+    """
+
+    def __init__(self, features, U, weights, alpha, rcond, smoothing=0.0, curvature=None,
+                 owned=True):
         # The features are the fit's largest array and used for nothing else:
         # their buffer becomes Q's (one n x m array per group, not two).
         self.basis = Orthonormal(features, weights, rcond=rcond, overwrite_features=owned)
@@ -152,6 +228,15 @@ class _Subproblem:
         self.center = None
         w = np.ones(len(U)) if weights is None else weights
         self.scale = float(w @ (U * U).sum(axis=1))
+        self.refine_penalty = None
+        if smoothing > 0 and curvature is not None:
+            P = curvature(self.basis)
+            mean_eig = np.trace(P) / len(P)
+            if mean_eig > 0:
+                P = smoothing * self.scale * P / mean_eig
+                if self.penalty is not None:
+                    P[np.diag_indices_from(P)] += self.penalty
+                self.refine_penalty = P
         mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
         self.eps2 = 1e-12 * mean_sq
 
@@ -160,13 +245,13 @@ class _Subproblem:
         Tw = T if self.weights is None else T * self.weights[:, None]
         return (self.basis.Q.T @ Tw).T
 
-    def run(self, C0, max_iter, tol, lam0=None):
+    def run(self, C0, max_iter, tol, lam0=None, refine=False):
         # One BLAS thread per run: the matrices are small (d*m <= a few hundred),
         # where OpenBLAS threads only cost -- 70x slower Cholesky when the cores
         # are busy -- and parallelism comes from running starts side by side.
         # It also makes the result independent of n_jobs bit for bit.
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._run(C0, max_iter, tol, lam0)
+            return self._run(C0, max_iter, tol, lam0, refine)
 
     def run_anchored(self, anchor, max_iter, tol):
         """Continuation from the direct fit down to the anchor weight ``anchor``.
@@ -191,13 +276,13 @@ class _Subproblem:
         res.n_iter, res.converged = n_iter, converged
         return res
 
-    def _run(self, C0, max_iter, tol, lam0):
+    def _run(self, C0, max_iter, tol, lam0, refine=False):
         return levenberg_marquardt_e1(
             self.basis.Q,
             self.U,
             C0,
             weights=self.weights,
-            penalty=self.penalty,
+            penalty=self.refine_penalty if refine else self.penalty,
             center=self.center,
             eps2=self.eps2,
             max_iter=max_iter,
@@ -285,7 +370,22 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         that happens depends on the data (KUKA LWR: 0.03;
         ``benchmarks/results/kuka_anchor_sweep.md``). No ground-truth-free
         rule we tried picks it reliably: choose it on simulated data like
-        yours.
+        yours. ``smoothing`` is not applied to anchored fits.
+    smoothing : float, default=3e-7
+        Curvature penalty of the parametric model: ``smoothing`` times the
+        squared norm of the actions times the summed squared second
+        derivatives of ``v`` at the training states, the latter normalised so
+        that a unit-norm coefficient direction costs one on average
+        (:func:`curvature_gram`). E1 hardly constrains ``v`` where a single
+        trajectory passes (any ``v`` on the sphere ``v . (u - v) = 0`` fits one
+        sample), and the fit uses that freedom to absorb the basis' misfit
+        elsewhere; the penalty chooses the smoothest ``v`` there instead. No
+        effect with ``model="local_linear"``. The penalty refines the fit
+        kept by the start search (the search itself is unpenalised). In
+        ``benchmarks/bench_step1_robustness.py`` 3e-7 halved the median E_ns
+        of the planar arm (4.2e-3 to 2.0e-3, 19 instead of 13 of 60 groups
+        below 1e-3) and left the toy problems unchanged; 1e-6 biased the
+        well-determined fits more, 0 turns it off.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10
@@ -350,6 +450,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         "n_restarts": [Interval(numbers.Integral, 0, None, closed="left")],
         "alpha": [Interval(numbers.Real, 0, None, closed="left")],
         "anchor": [Interval(numbers.Real, 0, None, closed="left")],
+        "smoothing": [Interval(numbers.Real, 0, None, closed="left")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
         "tol": [Interval(numbers.Real, 0, None, closed="left")],
         "n_jobs": [numbers.Integral, None],
@@ -367,6 +468,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         n_restarts=4,
         alpha=0.0,
         anchor=0.0,
+        smoothing=3e-7,
         max_iter=300,
         tol=1e-10,
         n_jobs=None,
@@ -380,6 +482,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.n_restarts = n_restarts
         self.alpha = alpha
         self.anchor = anchor
+        self.smoothing = smoothing
         self.max_iter = max_iter
         self.tol = tol
         self.n_jobs = n_jobs
@@ -431,7 +534,13 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 # A transformer may hand back its input (an identity map): then
                 # the features are not ours to overwrite.
                 owned = not np.may_share_memory(features, Xg)
-                sub = _Subproblem(features, Ug, None, self.alpha, _RCOND, owned=owned)
+
+                def curvature(ortho, transform=basis.transform, Xg=Xg):
+                    return curvature_gram(transform, Xg, ortho)
+
+                sub = _Subproblem(
+                    features, Ug, None, self.alpha, _RCOND, self.smoothing, curvature, owned
+                )
                 problems.append((sub, targets))
                 owners.append((label, 0))
             else:
@@ -457,6 +566,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         else:
             starts = [self._starts(sub, targets, rng) for sub, targets in problems]
             results = self._run_starts([p for p, _ in problems], starts)
+            results = self._refine([p for p, _ in problems], results)
         self._store(X, U, groups, problems, owners, results, locals_)
         return self
 
@@ -528,6 +638,29 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 res.n_iter += screen_iter
                 by_problem[i][j] = res
         return [min(runs, key=lambda r: r.objective) for runs in by_problem]
+
+    def _refine(self, subs, results):
+        """Continue each kept fit with the curvature penalty (``smoothing > 0``).
+
+        A refinement, not a search: run on every start, the penalty changed
+        which basin the start search ended in (toy sinusoidal problems: E1 50x
+        higher on one group of 40); from the kept fit it only settles the
+        directions E1 leaves free.
+        """
+        todo = [i for i, sub in enumerate(subs) if sub.refine_penalty is not None]
+        if not todo:
+            return results
+        parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
+        refined = parallel(
+            delayed(subs[i].run)(results[i].coef, self.max_iter, self.tol, refine=True)
+            for i in todo
+        )
+        results = list(results)
+        for i, res in zip(todo, refined):
+            res.n_iter += results[i].n_iter
+            res.converged = res.converged and results[i].converged
+            results[i] = res
+        return results
 
     def _store(self, X, U, groups, problems, owners, results, locals_):
         n_groups = len(self.groups_)

@@ -74,3 +74,37 @@ def test_anchor_recovers_multidimensional_nullspace():
     # The bias towards the direct fit grows with the anchor weight (~ mu^2).
     strong = NullspaceComponentRegressor(LinearFeatures(), anchor=0.1).fit(X, U)
     assert nullspace_error(ns, strong.predict(X)) > 100 * nullspace_error(ns, anchored.predict(X))
+
+
+def test_curvature_gram_is_the_summed_squared_hessian():
+    # Quadratic features in 2-D: v(x) = C q(x) has a constant Hessian per
+    # output, so sum_i C_i P C_i^T = n * sum_i ||Hess v_i||_F^2 exactly.
+    from sklearn.preprocessing import PolynomialFeatures
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, size=(50, 2))
+    poly = PolynomialFeatures(2).fit(X)
+    ortho = step1.Orthonormal(poly.transform(X))
+    P = step1.curvature_gram(poly.transform, X, ortho)
+    W = rng.normal(size=(3, 6))  # weights on (1, x1, x2, x1^2, x1 x2, x2^2)
+    C = ortho.from_weights(W)
+    hess_sq = ((2 * W[:, 3]) ** 2 + 2 * W[:, 4] ** 2 + (2 * W[:, 5]) ** 2).sum()
+    np.testing.assert_allclose(np.einsum("ij,jk,ik->", C, P, C), len(X) * hess_sq, rtol=1e-5)
+
+
+def test_default_smoothing_beats_none_on_planar_task_space():
+    # One planar task space (xy, seed 3001 of the robustness benchmark): E1
+    # leaves v nearly free where a single trajectory passes, and the
+    # unpenalised fit spends that freedom on the basis' misfit (E_ns 8.8e-4);
+    # the default curvature refinement brings it to 1.5e-4.
+    from sklearn_nullspace import RBFFeatures
+    from sklearn_nullspace.datasets import make_planar_arm
+
+    data = make_planar_arm(task_spaces=("xy",), random_state=3001)
+    errors = {}
+    for name, params in (("none", {"smoothing": 0.0}), ("default", {})):
+        est = NullspaceComponentRegressor(
+            RBFFeatures(36, random_state=3001), random_state=3001, **params
+        ).fit(data.X, data.U)
+        errors[name] = nullspace_error(data.ns, est.predict(data.X))
+    assert errors["default"] < 0.5 * errors["none"]
