@@ -105,7 +105,7 @@ def test_cli_reproduce_dispatches(monkeypatch, capsys, tmp_path):
     assert calls == {"n_trials": 3, "n_jobs": 1, "out": str(tmp_path), "master_seed": 0}
     assert "x.md" in capsys.readouterr().out
     with pytest.raises(SystemExit):
-        cli.main(["reproduce", "kuka"])  # not there yet
+        cli.main(["reproduce", "no-such-experiment"])
 
 
 def test_package_does_not_import_matplotlib():
