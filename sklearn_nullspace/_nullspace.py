@@ -359,7 +359,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         paper's method) minimises E1 alone. Use it when the nullspace has
         more than one dimension: then every ``P_S ns`` with ``S`` a subspace
         of the nullspace is an exact zero of E1 too, and E1 alone lets ``v``
-        shrink into such subspaces (7-DOF arm: E_ns 4 instead of 0.03). The
+        shrink into such subspaces (7-DOF arm: E_ns 1.4-3.1 instead of
+        0.05-0.31, ``benchmarks/results/kuka_anchor_sweep.md``). The
         largest consistent component -- ``ns`` itself -- is the one closest to
         ``u``, which the penalty selects. With ``anchor > 0`` the fit is a
         continuation from the direct fit, ``mu = 1, 10^-0.5, ...`` down to

@@ -22,8 +22,8 @@ Choices the paper leaves open, and why:
 
 - **Policy gain** ``alpha = ALPHA`` (the data set's default is 0.005). The
   paper does not give it; with 0.005 the task motion is as large as the
-  nullspace motion and Direct's E_ns is 1.4-2.2, far above the paper's
-  Direct 0.26-0.47. ``ALPHA`` is the gain at which our *Direct* baseline's
+  nullspace motion and Direct's E_ns is far above the paper's Direct
+  0.26-0.47. ``ALPHA`` is the gain at which our *Direct* baseline's
   mean E_ns over the four task spaces matches the paper's Direct mean (0.40;
   measured on a development data set, ``random_state=0``, which is not one
   of the trial seeds). The baseline does not involve our method, so this
@@ -31,15 +31,15 @@ Choices the paper leaves open, and why:
 - **Step 1's anchor.** The nullspace here has 4 dimensions, and then E1 (the
   paper's objective) is zero not only at ``ns`` but at every ``P_S ns`` for
   ``S`` a subspace of the nullspace: minimised alone, E1 lets ``v`` shrink
-  into such subspaces (E_ns near 4 on the development set). We add the
+  into such subspaces (E_ns 1.4-3.1 on the development set,
+  ``kuka_anchor_sweep.md``). We add the
   penalty ``anchor * sum ||v - v_direct||^2``, which selects the largest
   consistent component (see ``NullspaceComponentRegressor(anchor=...)``).
 - **Models.** The paper's locally linear models (``sigma2 = 0.25``) need
-  130-190 local models on these data (the paper: 30-60) and made step 1
-  about 10x slower than 50 RBFs per task space, with worse E_ns on the
-  theta_x task spaces on the development set (least-squares fits of the true
-  ``ns``: 0.35 vs 0.12 on x-y-theta_x). Step 2 uses the planar experiment's
-  100 RBFs for the same reason.
+  far more local models on these data than the paper's 30-60 and made step
+  1 several times slower than 50 RBFs per task space in our development
+  runs (not reproduced by a script here). Step 2 uses the planar
+  experiment's 100 RBFs.
 - **Anchor weight** ``ANCHOR``. Fixed at 0.03 after a development sweep on
   the development data set (``python -m sklearn_nullspace.experiments.kuka``
   writes it to ``kuka_anchor_sweep.md``): smaller weights help x-y-z and
