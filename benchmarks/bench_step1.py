@@ -23,11 +23,14 @@ same start, in one process with one BLAS thread:
 - ``floor`` (c): one ``dsyrk`` of an (n, d * rank) matrix, i.e. ``J^T J``
   alone, with the Jacobian already built.
 
-Budget. A method whose full run at a grid point would exceed ``--budget``
-seconds is run for a few iterations only (``probe``): its time per iteration
-is measured there, and its fit time is extrapolated as that times the
-iterations of ``ours`` (``loop``, and ``fd_lm`` (``fd_lm``: MINPACK took 0.8-1.3x our iterations where both
-ran to their end); such cells are marked ``~`` (extrapolated) in the table.
+Budget. A baseline (``fd_lm``, ``loop``) whose full run at a grid point would
+exceed ``--budget`` seconds is run for a few iterations only (``probe``): its
+time per iteration is measured there, and its fit time is extrapolated as that
+times the iterations of ``ours`` (for ``fd_lm``: MINPACK took 0.8-1.3x our
+iterations where both ran to their end); such cells are marked ``~``
+(extrapolated) in the table. Our LM has its own ``--ours-budget`` (default
+1200 s per grid point, enough for every point of the default grid to stop on
+its own criteria); a run cut by it is flagged as a lower bound.
 ``fd_lm`` is not run where MINPACK's n x n_params Jacobian would exceed 0.5 GB
 (its QR there would take minutes per iteration).
 ``loop`` is probed on the first 10000 samples above that size and scaled
@@ -248,8 +251,8 @@ def measure_point(n, n_centers, args, fd_iters):
     t_probe, res = run_ours(Q, U, C0, eps2, PROBE_ITER)
     per_iter = t_probe / max(res.n_iter, 1)
     max_iter = args.max_iter
-    if per_iter * args.max_iter > args.budget:
-        max_iter = max(PROBE_ITER, int(args.budget / per_iter))
+    if per_iter * args.max_iter > args.ours_budget:
+        max_iter = max(PROBE_ITER, int(args.ours_budget / per_iter))
     if max_iter > PROBE_ITER or res.converged:
         t_ours, res = run_ours(Q, U, C0, eps2, max_iter)
     else:  # the budget allows no more than the probe: keep it
@@ -580,9 +583,11 @@ def main(argv=None):
     parser.add_argument("--centers", type=int, nargs="+", default=[36, 100, 300])
     parser.add_argument("--max-iter", type=int, default=2000)
     parser.add_argument("--budget", type=float, default=60.0,
-                        help="seconds per method and grid point before extrapolating")
+                        help="seconds per baseline and grid point before extrapolating")
+    parser.add_argument("--ours-budget", type=float, default=1200.0,
+                        help="seconds of our LM per grid point (a run cut by it is a lower bound)")
     parser.add_argument("--default-sizes", type=int, nargs="*",
-                        default=[10_000, 100_000])
+                        default=[10_000, 100_000, 1_000_000])
     parser.add_argument("--memory-n", type=int, default=1_000_000,
                         help="samples of the peak-memory run (0: skip)")
     parser.add_argument("--memory-centers", type=int, default=100)
@@ -590,6 +595,9 @@ def main(argv=None):
     parser.add_argument("--out-dir", default=str(DEFAULT_OUT))
     parser.add_argument("--report-only", action="store_true",
                         help="rebuild the md and png from the CSVs in --out-dir")
+    parser.add_argument("--memory-only", action="store_true",
+                        help="measure the peak memory again, then rebuild the reports from "
+                             "the CSVs in --out-dir")
     parser.add_argument("--memory-child", type=int, nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.memory_child:
@@ -599,9 +607,13 @@ def main(argv=None):
         argv if argv is not None else sys.argv[1:])
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if args.report_only:
-        command = ("python benchmarks/bench_step1.py` (measurements); tables and plot "
-                   f"rebuilt from its CSVs by `{command.strip()}")
+    if args.memory_only:
+        memory = measure_memory(args.memory_n, args.memory_centers, args.memory_iter)
+        pd.DataFrame([memory]).to_csv(out / "step1_scale_memory.csv", index=False)
+    if args.report_only or args.memory_only:
+        what = ("peak memory measured again and tables and plot rebuilt from the CSVs"
+                if args.memory_only else "tables and plot rebuilt from its CSVs")
+        command = f"python benchmarks/bench_step1.py` (measurements); {what} by `{command.strip()}"
         return write_reports(out, *load_results(out), args, command)
 
     rows, fd_iters = [], {}

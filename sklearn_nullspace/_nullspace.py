@@ -45,7 +45,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace._basis import RBFFeatures
-from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
+from sklearn_nullspace._lm import CHUNK_SIZE, Orthonormal, levenberg_marquardt_e1
 from sklearn_nullspace._local import (
     mixture_weights,
     place_centers,
@@ -178,24 +178,29 @@ def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
     def q(Z):
         return (transform(Z) @ ortho.V) / ortho.svals
 
-    def shifted(k, a, l=None, b=0):
-        Z = X.copy()
-        Z[:, k] += a * h[k]
-        if l is not None:
-            Z[:, l] += b * h[l]
-        return q(Z)
-
     P = np.zeros((ortho.rank, ortho.rank))
-    centre = ortho.Q
-    for k in range(dim):
-        D = (shifted(k, 1) - 2.0 * centre + shifted(k, -1)) / h[k] ** 2
-        P += D.T @ D
-        for l in range(k + 1, dim):
-            D = (
-                shifted(k, 1, l, 1) - shifted(k, 1, l, -1) - shifted(k, -1, l, 1)
-                + shifted(k, -1, l, -1)
-            ) / (4.0 * h[k] * h[l])
-            P += 2.0 * (D.T @ D)  # d2/dkdl and d2/dldk
+    # Row blocks: the shifted feature matrices exist one block at a time, so
+    # memory stays bounded whatever the number of samples.
+    for start in range(0, n, CHUNK_SIZE):
+        rows = slice(start, min(start + CHUNK_SIZE, n))
+        Xb, centre = X[rows], ortho.Q[rows]
+
+        def shifted(k, a, l=None, b=0):
+            Z = Xb.copy()
+            Z[:, k] += a * h[k]
+            if l is not None:
+                Z[:, l] += b * h[l]
+            return q(Z)
+
+        for k in range(dim):
+            D = (shifted(k, 1) - 2.0 * centre + shifted(k, -1)) / h[k] ** 2
+            P += D.T @ D
+            for l in range(k + 1, dim):
+                D = (
+                    shifted(k, 1, l, 1) - shifted(k, 1, l, -1) - shifted(k, -1, l, 1)
+                    + shifted(k, -1, l, -1)
+                ) / (4.0 * h[k] * h[l])
+                P += 2.0 * (D.T @ D)  # d2/dkdl and d2/dldk
     # Features linear in x leave only finite-difference noise (relative
     # ~1e-10 for the second differences): report no curvature, or the
     # normalisation in _Subproblem would blow the noise up to a random penalty.

@@ -1,9 +1,14 @@
 """Memory-bounded code paths give the results of the plain ones."""
 
+import math
+import tracemalloc
+import warnings
+
 import numpy as np
 
 from sklearn_nullspace import RBFFeatures, _basis
 from sklearn_nullspace._lm import Orthonormal, khatri_rao_gram
+from sklearn_nullspace import _nullspace
 from sklearn_nullspace._nullspace import local_nullspace_targets
 from sklearn_nullspace._policy import consistent_least_squares
 
@@ -56,3 +61,42 @@ def test_ccl_features_by_blocks():
     )
     np.testing.assert_array_equal(coef_b, coef)
     assert alpha_b == alpha
+
+
+def test_curvature_gram_in_row_blocks_equals_one_block(monkeypatch):
+    # The sum over samples is accumulated block by block (bounded memory);
+    # blocks of 7 rows must give the one-block result, up to the round-off
+    # that the second differences amplify (~1e-7 here; a lost or doubled
+    # block would be O(1)).
+    X = np.random.default_rng(1).uniform(-1, 1, size=(50, 3))
+    rbf = RBFFeatures(10, random_state=0).fit(X)
+    ortho = Orthonormal(rbf.transform(X))
+    whole = _nullspace.curvature_gram(rbf.transform, X, ortho)
+    monkeypatch.setattr(_nullspace, "CHUNK_SIZE", 7)
+    blocks = _nullspace.curvature_gram(rbf.transform, X, ortho)
+    assert np.abs(whole).max() > 0
+    np.testing.assert_allclose(blocks, whole, rtol=1e-5, atol=1e-6 * np.abs(whole).max())
+
+
+def test_whole_fit_memory_stays_near_one_feature_matrix():
+    # The whole default fit (k-means, in-place orthonormal features, both
+    # starts, curvature penalty, LM) must not hold several n x M arrays at
+    # once: 1.85x the feature matrix measured here; holding the curvature
+    # penalty's shifted features for all rows at once made it 5.2x.
+    from sklearn_nullspace import NullspaceComponentRegressor
+    from sklearn_nullspace.datasets import make_planar_arm
+
+    n, m = 40_000, 100
+    data = make_planar_arm(n_trajectories=math.ceil(n / 40), task_spaces=("xy",),
+                           random_state=0)
+    est = NullspaceComponentRegressor(RBFFeatures(m, random_state=0), max_iter=3,
+                                      random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tracemalloc.start()
+        try:
+            est.fit(data.X[:n], data.U[:n])
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+    assert peak < 2.5 * n * m * 8
