@@ -157,16 +157,20 @@ def triangular_factor(A, y=None, *, n_rows=None, chunk_size=CHUNK_SIZE):
         n = n_rows
     else:
         n = len(y) if y is not None else A.shape[0]
-    R, z = None, None
+    # With y, factor [A | y]: the last column of its R is Q^T y, so Q itself
+    # is never formed (about half the cost of a QR that returns Q).
+    R = None
     for start in range(0, n, chunk_size):
         stop = min(start + chunk_size, n)
         block = rows_of(start, stop)
-        stacked = block if R is None else np.vstack([R, block])
-        Q, R = np.linalg.qr(stacked)
         if y is not None:
-            rhs = y[start:stop] if z is None else np.concatenate([z, y[start:stop]])
-            z = Q.T @ rhs
-    return R, z
+            block = np.column_stack([block, y[start:stop]])
+        stacked = block if R is None else np.vstack([R, block])
+        R = np.linalg.qr(stacked, mode="r")
+    if y is None:
+        return R, None
+    p = R.shape[1] - 1
+    return R[:p, :p], R[:p, p]
 
 
 class Orthonormal:
