@@ -16,6 +16,7 @@ true policy whenever ``v`` is parallel to ``ns``.
 Rows with ``v_n ~ 0`` carry no direction and are left out.
 """
 
+import copy
 import numbers
 
 import numpy as np
@@ -74,28 +75,40 @@ def consistent_least_squares(features, V, weights=None, alpha="gcv", rcond=1e-12
     alpha : float
         The penalty used.
     """
-    n, d = V.shape
-    norms = np.linalg.norm(V, axis=1)
-    directions = V / np.where(norms > 0, norms, 1.0)[:, None]
-    sw = np.ones(n) if weights is None else np.sqrt(weights)
-    targets = norms * sw
-    feature_rows = features if callable(features) else (lambda start, stop: features[start:stop])
-    R, z = triangular_factor(
-        lambda start, stop: khatri_rao_rows(
-            directions[start:stop] * sw[start:stop, None], feature_rows(start, stop)
-        ),
-        targets,
-        chunk_size=chunk_size,
-    )
-    U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
-    keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
-    svals, proj, Vt = svals[keep], (U_r.T @ z)[keep], Vt[keep]
-    if alpha == "gcv":
+    return _ConsistentFactor(features, V, weights, rcond, chunk_size).solve(alpha)
+
+
+class _ConsistentFactor:
+    """SVD of the CCL design (see :func:`consistent_least_squares`), solvable for any alpha."""
+
+    def __init__(self, features, V, weights=None, rcond=1e-12, chunk_size=CHUNK_SIZE):
+        n, self.d = V.shape
+        norms = np.linalg.norm(V, axis=1)
+        directions = V / np.where(norms > 0, norms, 1.0)[:, None]
+        sw = np.ones(n) if weights is None else np.sqrt(weights)
+        targets = norms * sw
+        feature_rows = features if callable(features) else (lambda start, stop: features[start:stop])
+        R, z = triangular_factor(
+            lambda start, stop: khatri_rao_rows(
+                directions[start:stop] * sw[start:stop, None], feature_rows(start, stop)
+            ),
+            targets,
+            chunk_size=chunk_size,
+        )
+        U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
+        keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
+        self.svals, self.proj, self.Vt = svals[keep], (U_r.T @ z)[keep], Vt[keep]
+        self.m = R.shape[1] // self.d
+        self.total = float(targets @ targets)
         # n = total weight, so a weight of 2 acts like a repeated row.
-        n_eff = float(n if weights is None else np.sum(weights))
-        alpha = _gcv_alpha(svals, proj, float(targets @ targets), n_eff)
-    coef = Vt.T @ (proj * svals / (svals**2 + alpha))
-    return coef.reshape(d, R.shape[1] // d), float(alpha)
+        self.n_eff = float(n if weights is None else np.sum(weights))
+
+    def solve(self, alpha):
+        """Weights ``(d, m)`` and the penalty used (``"gcv"``: chosen here)."""
+        if alpha == "gcv":
+            alpha = _gcv_alpha(self.svals, self.proj, self.total, self.n_eff)
+        coef = self.Vt.T @ (self.proj * self.svals / (self.svals**2 + alpha))
+        return coef.reshape(self.d, self.m), float(alpha)
 
 
 def _gcv_alpha(svals, proj, total, n):
@@ -216,6 +229,16 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         self : ConstraintConsistentPolicy
             The fitted estimator.
         """
+        return self._fit_path(X, y, sample_weight, [self.alpha])[0]
+
+    def _fit_path(self, X, y, sample_weight, alphas):
+        """Fitted estimators, one per ridge penalty in ``alphas``.
+
+        The first is ``self``, the others shallow copies sharing its basis
+        (and, for ``"parametric"``, one factorisation of the design: each
+        extra penalty costs one small solve, which is what makes
+        :func:`select_policy_alpha` cheap).
+        """
         self._validate_params()
         X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
         X = np.asarray(X, dtype=np.float64)
@@ -240,23 +263,30 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             self.basis_ = basis
             # Features made block by block inside the factorisation: memory
             # stays at one block, whatever the number of samples.
-            self.coef_, self.alpha_ = consistent_least_squares(
-                lambda start, stop: basis.transform(X[start:stop]), V, w, self.alpha
-            )
+            factor = _ConsistentFactor(lambda start, stop: basis.transform(X[start:stop]), V, w)
+            path = []
+            for k, alpha in enumerate(alphas):
+                est = self if k == 0 else copy.copy(self)
+                est.coef_, est.alpha_ = factor.solve(alpha)
+                path.append(est)
+            return path
         else:
             centers = place_centers(X, self.sigma2)
             weights = receptive_weights(X, centers, self.sigma2) * w[:, None]
-            fits = []
+            factors = []
             for m, center in enumerate(centers):
                 keep = weights[:, m] > _MIN_WEIGHT
                 feats = with_bias(X[keep] - center)
-                fits.append(
-                    consistent_least_squares(feats, V[keep], weights[keep, m], self.alpha)
-                )
+                factors.append(_ConsistentFactor(feats, V[keep], weights[keep, m]))
             self.centers_ = centers
-            self.local_coefs_ = np.stack([coef for coef, _ in fits])
-            self.alpha_ = np.array([alpha for _, alpha in fits])
-        return self
+            path = []
+            for k, alpha in enumerate(alphas):
+                est = self if k == 0 else copy.copy(self)
+                fits = [factor.solve(alpha) for factor in factors]
+                est.local_coefs_ = np.stack([coef for coef, _ in fits])
+                est.alpha_ = np.array([a for _, a in fits])
+                path.append(est)
+            return path
 
     def predict(self, X):
         """Predict the (unconstrained) policy ``pi(x)``.

@@ -267,7 +267,8 @@ def select_policy_alpha(policy, X, U, V, groups, alphas):
     Parameters
     ----------
     policy : ConstraintConsistentPolicy
-        Template step-2 estimator (cloned, ``alpha`` set per candidate).
+        Template step-2 estimator: cloned and fitted once per held-out task
+        space, each candidate ``alpha`` solved from that one factorisation.
     X : ndarray of shape (n_samples, n_features)
         States.
     U : ndarray of shape (n_samples, d)
@@ -303,8 +304,12 @@ def select_policy_alpha(policy, X, U, V, groups, alphas):
     for label in labels:
         held = groups == label
         total = total_variance(U[held])
-        for i, alpha in enumerate(alphas):
-            fitted = clone(policy).set_params(alpha=alpha).fit(X[~held], V[~held])
+        if hasattr(policy, "_fit_path"):
+            # One factorisation per held-out task space; each alpha is one small solve.
+            path = clone(policy)._fit_path(X[~held], V[~held], None, list(alphas))
+        else:
+            path = [clone(policy).set_params(alpha=a).fit(X[~held], V[~held]) for a in alphas]
+        for i, fitted in enumerate(path):
             pi = np.asarray(fitted.predict(X[held])).reshape(-1, U.shape[1])
             sq = np.einsum("ij,ij->i", directions[held], U[held] - pi) ** 2
             errors[i] += sq.mean() / max(total, np.finfo(float).tiny) / len(labels)

@@ -142,3 +142,21 @@ def test_policy_alphas_need_two_task_spaces(attractor_demos):
     )
     with pytest.raises(ValueError, match="two or more task spaces"):
         est.fit(d["X"][one], d["U"][one], d["groups"][one])
+
+
+@pytest.mark.parametrize("model", ["parametric", "local_linear"])
+def test_alpha_path_equals_separate_fits(attractor_demos, model):
+    # select_policy_alpha solves every candidate from one factorisation; each
+    # must be the fit with that alpha alone.
+    d = attractor_demos
+    policy = ConstraintConsistentPolicy(RBFFeatures(16, centers="grid"), model=model, sigma2=0.5)
+    alphas = [1e-8, 1e-2, 10.0]
+    path = policy._fit_path(d["X"], d["ns"], None, alphas)
+    for alpha, fitted in zip(alphas, path):
+        alone = ConstraintConsistentPolicy(
+            RBFFeatures(16, centers="grid"), model=model, sigma2=0.5, alpha=alpha
+        ).fit(d["X"], d["ns"])
+        np.testing.assert_allclose(fitted.predict(d["X"]), alone.predict(d["X"]), rtol=1e-9,
+                                   atol=1e-12)
+    # different penalties give different policies (the copies do not share coef_)
+    assert not np.allclose(path[0].predict(d["X"]), path[2].predict(d["X"]))
