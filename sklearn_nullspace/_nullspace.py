@@ -370,13 +370,19 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         ``u``, which the penalty selects. With ``anchor > 0`` the fit is a
         continuation from the direct fit, ``mu = 1, 10^-0.5, ...`` down to
         ``anchor``; ``init`` and ``n_restarts`` are then not used. The
-        penalty biases ``v`` towards the task part of the direct fit by about
-        ``mu`` (E_ns ~ ``mu^2`` where the model can represent ``ns``), so
-        smaller is better until E1's shrinking directions take over; where
-        that happens depends on the data (KUKA LWR: 0.03;
-        ``benchmarks/results/kuka_anchor_sweep.md``). No ground-truth-free
-        rule we tried picks it reliably: choose it on simulated data like
-        yours. ``smoothing`` is not applied to anchored fits.
+        penalty biases ``v`` out of the nullspace, towards the task part of
+        the direct fit, by about ``mu`` (E_ns ~ ``mu^2`` where the model can
+        represent ``ns``); too small a weight lets ``v`` shrink inside the
+        nullspace again. Only the first error misleads step 2 (a shrunk
+        ``v = P_S ns`` is still consistent with the true policy), so the
+        weight best for the policy is smaller than the one best for E_ns
+        (KUKA LWR: about 0.001 against 0.03). Choose it with
+        ``GridSearchCV`` and the two-step learner's score over task-space
+        folds, which picked 0.001 there without ground truth
+        (``benchmarks/results/kuka_anchor_selection_p*.md``); no rule from
+        step 1 alone that we tried does. Where the nullspace is 1-D (the
+        planar arm, the toy) E1 has no such zeros and the anchor only adds
+        bias: leave it at 0. ``smoothing`` is not applied to anchored fits.
     smoothing : float, default=3e-7
         Curvature penalty of the parametric model: ``smoothing`` times the
         squared norm of the actions times the summed squared second

@@ -28,8 +28,8 @@ def test_kuka_files_appear(kuka_run):
 def test_kuka_trials_are_finite(kuka_run):
     out, _ = kuka_run
     df = pd.read_csv(out / "kuka_trials.csv")
-    assert len(df) == 2 * 2 * 3  # policies x trials x (direct, novel, novel_cv)
-    assert set(df.method) == {"direct", "novel", "novel_cv"}
+    assert len(df) == 2 * 2 * 2  # policies x trials x (direct, novel)
+    assert set(df.method) == {"direct", "novel"}
     metrics = [f"E_ns_{s}" for s in kuka.TASK_SPACES] + ["nUPE", "nCPE"]
     values = df[metrics].to_numpy(dtype=float)
     assert np.isfinite(values).all() and (values >= 0).all()
@@ -76,3 +76,17 @@ def test_cli_reproduce_kuka_dispatches(monkeypatch, capsys, tmp_path):
     # No --trials: the experiment's own default (the paper's 20).
     assert calls == {"n_jobs": 1, "out": str(tmp_path), "master_seed": 0}
     assert "k.md" in capsys.readouterr().out
+
+
+def test_anchor_selection_writes_score_and_ground_truth(tmp_path):
+    # Tiny data, two candidates: the table has one row per anchor and marks
+    # the chosen one, which is the candidate with the highest score.
+    best, path = kuka.run_anchor_selection((0.1, 0.01), n_trajectories=8, out=str(tmp_path),
+                                           n_jobs=1)
+    text = open(path).read()
+    rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| 0.")]
+    scores = {float(r[0].split()[0]): float(r[1]) for r in rows}
+    assert sorted(scores) == [0.01, 0.1] and best == max(scores, key=scores.get)
+    assert f"| {best:g} (chosen) |" in text and text.count("(chosen)") == 1
+    values = np.array([[float(v) for v in r[2:]] for r in rows])  # E_ns x 4, nUPE, nCPE
+    assert values.shape == (2, 6) and np.isfinite(values).all() and (values >= 0).all()

@@ -7,10 +7,9 @@ In each of ``n_trials`` trials per policy ``p`` (the potential
 trajectories of each task space is held out; on the rest we fit
 
 - Novel (ours): the two-step learner. Step 1 per task space: 50 k-means
-  RBFs and ``anchor=ANCHOR`` (see below); step 2: 100 k-means RBFs (as in
-  the planar experiment) with the ridge by GCV;
-- Novel, step-2 ridge by task-space CV: the same step 1, step 2's ridge
-  chosen by holding out each task space (:func:`select_policy_alpha`);
+  RBFs and ``anchor=ANCHORS[p]`` (see below); step 2: the paper's locally
+  weighted linear models (``sigma2 = 0.25``, the ``w >= 0.7`` centres) with
+  each local model's ridge by GCV;
 - Direct: the paper's locally weighted linear regression of ``u``
   (receptive fields ``sigma2 = 0.25``, centres by the paper's ``w >= 0.7``
   rule; paper eq. 4);
@@ -32,21 +31,29 @@ Choices the paper leaves open, and why:
   paper's objective) is zero not only at ``ns`` but at every ``P_S ns`` for
   ``S`` a subspace of the nullspace: minimised alone, E1 lets ``v`` shrink
   into such subspaces (E_ns 1.4-3.1 on the development set,
-  ``kuka_anchor_sweep.md``). We add the
-  penalty ``anchor * sum ||v - v_direct||^2``, which selects the largest
-  consistent component (see ``NullspaceComponentRegressor(anchor=...)``).
-- **Models.** The paper's locally linear models (``sigma2 = 0.25``) need
-  far more local models on these data than the paper's 30-60 and made step
-  1 several times slower than 50 RBFs per task space in our development
-  runs (not reproduced by a script here). Step 2 uses the planar
-  experiment's 100 RBFs.
-- **Anchor weight** ``ANCHOR``. Fixed at 0.03 after a development sweep on
-  the development data set (``python -m sklearn_nullspace.experiments.kuka``
-  writes it to ``kuka_anchor_sweep.md``): smaller weights help x-y-z and
-  hurt the theta_x task spaces. The ground-truth-free two-step score over
-  task-space folds (``GridSearchCV`` with ``GroupKFold``) preferred 0.003,
-  which the sweep shows is much worse on the theta_x spaces; so here the
-  weight is *not* chosen by the score, and that is a limitation we report.
+  ``kuka_anchor_sweep.md`` from ``python -m sklearn_nullspace.experiments.kuka
+  sweep``). We add the penalty ``anchor * sum ||v - v_direct||^2``, which
+  selects the largest consistent component (see
+  ``NullspaceComponentRegressor(anchor=...)``).
+- **Anchor weight** ``ANCHORS[p]``: chosen per policy by the
+  ground-truth-free two-step score, ``GridSearchCV`` with ``GroupKFold`` over
+  the task spaces, on a development data set of that policy
+  (``random_state=0``; :func:`run_anchor_selection`, run by ``python -m
+  sklearn_nullspace.experiments.kuka select``, writes
+  ``kuka_anchor_selection_p<p>.md``).
+  The anchor trades two kinds of step-1 error. A large one pulls ``v`` out
+  of the nullspace towards the direct fit's task part; a small one lets
+  ``v`` shrink inside the nullspace. E_ns counts both, but only the first
+  misleads step 2: ``v = P_S ns`` is still consistent with the true policy
+  (``v_hat . pi = ||v||``), whereas a component outside the nullspace asks
+  the policy to match ``u``'s task part. So the anchor best for the policy
+  (and the one the score picks) is smaller than the one best for E_ns alone,
+  and Table VI's theta_x cells pay for Table VII.
+- **Models.** Step 2 uses the paper's locally linear models, as the paper
+  does. Step 1 uses 50 RBFs per task space: there the paper's locally linear
+  models need far more local models on these data than the paper's 30-60
+  (130-190 per task space) and made step 1 several times slower in our
+  development runs (not reproduced by a script here).
 - **Held-out data**: whole trajectories, not random points: in 7-D the
   neighbours of a point are mostly on its own trajectory, so held-out points
   would be nearly training points.
@@ -60,7 +67,6 @@ import time
 import warnings
 
 import numpy as np
-from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GroupShuffleSplit
 
@@ -69,7 +75,6 @@ from sklearn_nullspace import (
     NullspaceComponentRegressor,
     RBFFeatures,
     TwoStepNullspaceLearner,
-    select_policy_alpha,
 )
 from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
 from sklearn_nullspace.datasets import make_kuka_lwr
@@ -89,7 +94,7 @@ from sklearn_nullspace.metrics import (
 
 __all__ = [
     "ALPHA",
-    "ANCHOR",
+    "ANCHORS",
     "PAPER_TABLE_VI",
     "PAPER_TABLE_VII",
     "POLICIES",
@@ -98,6 +103,7 @@ __all__ = [
     "evaluate_trial",
     "make_learner",
     "run",
+    "run_anchor_selection",
     "run_anchor_sweep",
     "run_tables",
     "split_trajectories",
@@ -111,14 +117,13 @@ SPACE_NAMES = {"xyz": "x-y-z", "xy_thetax": "x-y-theta_x", "xz_thetax": "x-z-the
 METHOD_NAMES = {
     "direct": "Direct",
     "novel": "Novel (ours)",
-    "novel_cv": "Novel, step-2 ridge by task-space CV",
 }
 SIGMA2 = 0.25  # the paper's receptive-field variance
 ALPHA = 0.015  # policy gain: see the module docstring
-ANCHOR = 0.03  # step-1 anchor weight: see the module docstring
+# Step-1 anchor weight per policy p, chosen by run_anchor_selection on the
+# development data set of that policy (module docstring).
+ANCHORS = {2.0: 0.001, 1.8: 0.001, 1.5: 0.001}
 STEP1_RBFS = 50
-POLICY_RBFS = 100
-CV_ALPHAS = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 
 # Towell, Howard & Vijayakumar, IROS 2010, Table VI (E_ns; mean ± s.d. over
 # 20 trials), copied from the paper.
@@ -211,14 +216,14 @@ def split_trajectories(data, seed, test_size=0.1):
     return np.flatnonzero(~test), np.flatnonzero(test)
 
 
-def make_learner(seed, anchor=ANCHOR):
+def make_learner(seed, anchor=ANCHORS[2.0]):
     """The two-step learner of the KUKA experiment.
 
     Parameters
     ----------
     seed : int
         Seeds the estimators.
-    anchor : float, default=ANCHOR
+    anchor : float, default=ANCHORS[2.0]
         Step 1's anchor weight.
 
     Returns
@@ -228,11 +233,11 @@ def make_learner(seed, anchor=ANCHOR):
     return TwoStepNullspaceLearner(
         NullspaceComponentRegressor(RBFFeatures(STEP1_RBFS), anchor=anchor, n_jobs=1,
                                     random_state=seed),
-        ConstraintConsistentPolicy(RBFFeatures(POLICY_RBFS), random_state=seed),
+        ConstraintConsistentPolicy(model="local_linear", sigma2=SIGMA2),
     )
 
 
-def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=ANCHOR,
+def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
                    alpha=ALPHA):
     """One trial: draw the data, split by trajectory, fit every method, score.
 
@@ -244,8 +249,8 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=ANCHOR,
         Exponent of the policy's potential.
     n_trajectories, n_steps : int, default=250 and 40
         Trajectories per task space and samples per trajectory.
-    anchor : float, default=ANCHOR
-        Step 1's anchor weight.
+    anchor : float, default=None
+        Step 1's anchor weight; None means ``ANCHORS[p]``.
     alpha : float, default=ALPHA
         Policy gain of the data.
 
@@ -257,6 +262,7 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=ANCHOR,
         the LM iterations (``n_iter_*``) and convergence (``converged_*``),
         and step 2's ridge.
     """
+    anchor = ANCHORS[p] if anchor is None else anchor
     data = make_kuka_lwr(n_trajectories, n_steps, p=p, alpha=alpha, random_state=seed)
     train, test = split_trajectories(data, seed)
     X, U, groups = data.X[train], data.U[train], data.groups[train]
@@ -298,17 +304,6 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=ANCHOR,
         row.update({f"n_iter_{g}": int(it), f"converged_{g}": bool(ok)})
     rows.append(row)
 
-    # Same step 1, step 2's ridge chosen by holding out each task space.
-    start = time.perf_counter()
-    V = step1.predict(X, groups)
-    policy_alpha, _ = select_policy_alpha(learner.policy_, X, U, V, groups, CV_ALPHAS)
-    policy = clone(learner.policy_).set_params(alpha=policy_alpha).fit(X, V)
-    cv_row = dict(row, method="novel_cv", policy_alpha=policy_alpha,
-                  fit_seconds=seconds + time.perf_counter() - start)
-    pi_pred = policy.predict(Xt)
-    cv_row.update(nUPE=unconstrained_policy_error(pi_t, pi_pred),
-                  nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
-    rows.append(cv_row)
     return rows
 
 
@@ -380,7 +375,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     """
     policies = sorted({r["p"] for r in rows}, reverse=True)
     methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in rows)]
-    anchor = next((r["anchor"] for r in rows if r.get("anchor") not in (None, "")), None)
+    anchors = ", ".join(f"{r['anchor']:g} (p={r['p']:g})" for r in rows
+                        if r["method"] == "novel" and r["trial"] == 0)
     gain = rows[0]["alpha_policy_gain"]
     lines = [
         "# 7-DOF KUKA LWR-III experiment (paper section IV-C): Tables VI and VII",
@@ -388,8 +384,10 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
         f"Produced by `python -m sklearn_nullspace reproduce kuka` ({n_trials or '?'} "
         "trials per policy; test errors on a random 10 % of the trajectories of each "
         f"task space). Policy gain alpha = {gain} (calibrated on the Direct baseline, "
-        f"see `sklearn_nullspace/experiments/kuka.py`); step-1 anchor = {anchor}. "
-        "Ours: mean ± s.d. and median; the paper's: mean ± s.d.",
+        f"see `sklearn_nullspace/experiments/kuka.py`). Ours: step 1 {STEP1_RBFS} RBFs per "
+        f"task space with anchor = {anchors} (chosen by the ground-truth-free score, "
+        "`kuka_anchor_selection_p*.md`), step 2 the paper's local linear models "
+        f"(sigma2 = {SIGMA2}); mean ± s.d. and median. The paper's: mean ± s.d.",
     ]
     if wall_seconds is not None:
         lines.append(f"\nWall time: {wall_seconds:.0f} s.")
@@ -483,6 +481,109 @@ def run(n_trials=20, *, n_jobs=2, out="benchmarks/results", master_seed=0,
 
 
 DEV_SEED = 0  # the development data set (not a trial seed)
+# Candidates per policy. p = 2 was run first, over weights down to 1e-4 where
+# the score falls again; the other two over 0.03 ... 0.001.
+SELECTION_ANCHORS = {2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001),
+                     1.8: (0.03, 0.01, 0.003, 0.001),
+                     1.5: (0.03, 0.01, 0.003, 0.001)}
+
+
+def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
+                         n_trajectories=250, out="benchmarks/results", n_jobs=2):
+    """Choose step 1's anchor by the ground-truth-free score, on development data.
+
+    ``GridSearchCV`` over ``nullspace__anchor`` with the learner's default
+    score and ``GroupKFold`` over the four task spaces: each fold fits both
+    steps on three task spaces, fits step 1 on the fourth and scores how
+    consistent the policy is with that unseen task space's actions
+    (:meth:`TwoStepNullspaceLearner.score`). Beside the score, the table shows
+    what the ground truth says of each anchor on held-out trajectories of the
+    same data set (E_ns per task space, nUPE, nCPE), so the choice can be
+    checked; the ground truth plays no part in it.
+
+    Parameters
+    ----------
+    anchors : sequence of float, default=None
+        Candidate anchor weights; None means ``SELECTION_ANCHORS[p]``.
+    p : float, default=2.0
+        Exponent of the policy's potential.
+    seed : int, default=DEV_SEED
+        Data seed.
+    n_trajectories : int, default=250
+        Trajectories per task space.
+    out : str, default="benchmarks/results"
+        Output directory of ``kuka_anchor_selection_p<p>.md``.
+    n_jobs : int, default=2
+        joblib workers of the grid search.
+
+    Returns
+    -------
+    best_anchor : float
+        The anchor with the highest mean score.
+    path : str
+        The markdown file written.
+    """
+    import sklearn
+    from sklearn.model_selection import GridSearchCV, GroupKFold
+
+    anchors = SELECTION_ANCHORS[p] if anchors is None else anchors
+    data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
+    train, test = split_trajectories(data, seed)
+    X, U, groups = data.X[train], data.U[train], data.groups[train]
+    start = time.perf_counter()
+    with warnings.catch_warnings(), sklearn.config_context(enable_metadata_routing=True):
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        search = GridSearchCV(make_learner(seed), {"nullspace__anchor": list(anchors)},
+                              cv=GroupKFold(n_splits=len(TASK_SPACES)), refit=False,
+                              n_jobs=n_jobs, error_score="raise")
+        search.fit(X, U, groups=groups)
+    search_seconds = time.perf_counter() - start
+    scores = search.cv_results_["mean_test_score"]
+    best = float(anchors[int(np.argmax(scores))])
+
+    gt, rows = data.groups[test], []
+    for anchor in anchors:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            learner = make_learner(seed, anchor).fit(X, U, groups)
+        ns_pred, pi_pred = learner.predict_nullspace(data.X[test], gt), learner.predict(data.X[test])
+        rows.append([nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
+                     for s in TASK_SPACES]
+                    + [unconstrained_policy_error(data.pi[test], pi_pred),
+                       constrained_policy_error(data.pi[test], pi_pred, data.N[test])])
+    lines = [
+        "# KUKA LWR: choosing step 1's anchor by the ground-truth-free score",
+        "",
+        f"Produced by `python -m sklearn_nullspace.experiments.kuka select`: development data "
+        f"make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}) (not a trial seed), "
+        "the experiment's learner (`make_learner`). Score: `GridSearchCV` with the "
+        "learner's default score, `GroupKFold` over the 4 task spaces (each fold scores "
+        f"a task space unseen in its fit), {search_seconds:.0f} s. The ground-truth "
+        "columns (held-out 10 % of the trajectories) are shown to check the choice; "
+        "they are not used to make it.",
+        "",
+        "| anchor | score (mean over folds) | "
+        + " | ".join(f"E_ns {SPACE_NAMES[s]}" for s in TASK_SPACES) + " | nUPE | nCPE |",
+        "|---" * (len(TASK_SPACES) + 4) + "|",
+    ]
+    for anchor, score, row in zip(anchors, scores, rows):
+        mark = " (chosen)" if anchor == best else ""
+        lines.append(f"| {anchor:g}{mark} | {score:.4f} | "
+                     + " | ".join(f"{v:.3f}" for v in row) + " |")
+    paper = PAPER_TABLE_VI.get(p, {})
+    if paper:
+        lines.append("| paper (Novel) | | " + " | ".join(
+            f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES) + " | "
+            + " | ".join(f"{PAPER_TABLE_VII[p]['novel'][k][0]:.3f}" for k in ("nUPE", "nCPE"))
+            + " |")
+    lines += ["", f"Chosen (highest score): anchor = {best:g}."]
+    path = os.path.join(out, f"kuka_anchor_selection_p{p:g}.md")
+    os.makedirs(out, exist_ok=True)
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return best, path
+
+
 SWEEP_ANCHORS = (0.0, 0.3, 0.1, 0.03, 0.01, 0.003)
 
 
@@ -536,7 +637,7 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
     lines = [
         "# KUKA LWR: step-1 E_ns against the anchor weight (development data)",
         "",
-        f"Produced by `python -m sklearn_nullspace.experiments.kuka`: make_kuka_lwr(p={p}, "
+        f"Produced by `python -m sklearn_nullspace.experiments.kuka sweep`: make_kuka_lwr(p={p}, "
         f"alpha={ALPHA}, random_state={seed}), {STEP1_RBFS} RBFs per task space, test "
         "points on 10 % of the trajectories. anchor 0 is E1 alone from the direct start "
         "(the paper's objective and the authors' toolbox). Ground truth is used here "
@@ -560,5 +661,23 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
     return path
 
 
+def main(argv=None):
+    """``python -m sklearn_nullspace.experiments.kuka [select|sweep] [--n-jobs J]``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description="KUKA development runs (not the tables)")
+    parser.add_argument("run", choices=["select", "sweep"], nargs="?", default="select",
+                        help="select: the anchor by the score (kuka_anchor_selection_p*.md); "
+                             "sweep: step-1 E_ns against the anchor (kuka_anchor_sweep.md)")
+    parser.add_argument("--p", type=float, nargs="+", default=list(POLICIES),
+                        help="policies to select the anchor for (select only)")
+    parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--out", default="benchmarks/results")
+    args = parser.parse_args(argv)
+    if args.run == "select":
+        return [run_anchor_selection(p=p, out=args.out, n_jobs=args.n_jobs) for p in args.p]
+    return run_anchor_sweep(out=args.out, n_jobs=args.n_jobs)
+
+
 if __name__ == "__main__":
-    print(run_anchor_sweep())
+    print(main())
