@@ -87,7 +87,9 @@ class _ConsistentFactor:
         directions = V / np.where(norms > 0, norms, 1.0)[:, None]
         sw = np.ones(n) if weights is None else np.sqrt(weights)
         targets = norms * sw
-        feature_rows = features if callable(features) else (lambda start, stop: features[start:stop])
+        feature_rows = (
+            features if callable(features) else (lambda start, stop: features[start:stop])
+        )
         R, z = triangular_factor(
             lambda start, stop: khatri_rao_rows(
                 directions[start:stop] * sw[start:stop, None], feature_rows(start, stop)

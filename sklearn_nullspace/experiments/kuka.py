@@ -546,7 +546,8 @@ def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             learner = make_learner(seed, anchor).fit(X, U, groups)
-        ns_pred, pi_pred = learner.predict_nullspace(data.X[test], gt), learner.predict(data.X[test])
+        ns_pred = learner.predict_nullspace(data.X[test], gt)
+        pi_pred = learner.predict(data.X[test])
         rows.append([nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
                      for s in TASK_SPACES]
                     + [unconstrained_policy_error(data.pi[test], pi_pred),
@@ -662,7 +663,11 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
 
 
 def main(argv=None):
-    """``python -m sklearn_nullspace.experiments.kuka [select|sweep] [--n-jobs J]``."""
+    """Command line: ``python -m sklearn_nullspace.experiments.kuka [select|sweep]``.
+
+    ``--p P ...`` picks the policies of ``select``; ``--n-jobs`` and ``--out``
+    as in the reproduction.
+    """
     import argparse
 
     parser = argparse.ArgumentParser(description="KUKA development runs (not the tables)")
