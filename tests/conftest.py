@@ -1,5 +1,14 @@
-import numpy as np
 import pytest
+
+try:  # one clear message instead of an ImportError per test module
+    import sklearn_nullspace  # noqa: F401 (imports numpy, scipy, scikit-learn, pandas)
+except ImportError as exc:
+    raise pytest.UsageError(
+        f"sklearn_nullspace or one of its dependencies is not installed in this Python "
+        f"({exc}). Run the README's test command: pip install \".[test]\" && python -m pytest"
+    ) from exc
+
+import numpy as np  # noqa: E402
 
 
 def make_attractor_demos(seed=0, n_traj=20, n_steps=30, angles=(0.3, 1.4)):
