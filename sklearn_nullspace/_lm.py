@@ -343,8 +343,10 @@ def levenberg_marquardt_e1(
         def penalty_grad(C):
             return pen_flat * (C - centre).ravel()
     else:
-        # Block-diagonal Hessian kron(I_d, P) in the row-major order of C.
-        pen_hess = np.kron(np.eye(d), pen)
+        # Block-diagonal Hessian kron(I_d, P) in the row-major order of C;
+        # its upper triangle only, as J^T J below (the strict lower part of
+        # H must stay zero for the symmetrising fallback of _damped_step).
+        pen_hess = np.triu(np.kron(np.eye(d), pen))
 
         def penalty_value(C):
             D = C - centre

@@ -183,3 +183,39 @@ def test_diagonal_matrix_penalty_equals_vector_penalty():
     b = levenberg_marquardt_e1(Q, U, C0, penalty=np.diag(pen), max_iter=50)
     np.testing.assert_allclose(a.coef, b.coef, rtol=1e-9, atol=1e-12)
     assert a.n_iter == b.n_iter
+
+
+def test_damped_step_fallback_solves_the_symmetric_system():
+    # H holds the upper triangle only; when H + lam I is not positive
+    # definite the step is the least-squares solve of the full symmetric matrix.
+    from sklearn_nullspace._lm import _damped_step
+
+    rng = np.random.default_rng(7)
+    B = rng.normal(size=(5, 5))
+    full = B + B.T - 8.0 * np.eye(5)  # indefinite
+    grad = rng.normal(size=5)
+    step = _damped_step(np.triu(full), grad, 0.5)
+    A = full + 0.5 * np.eye(5)
+    np.testing.assert_allclose(step, -np.linalg.lstsq(A, grad, rcond=None)[0], rtol=1e-10)
+
+
+def test_matrix_penalty_keeps_the_hessian_upper_triangular(monkeypatch):
+    # The damped solve and its fallback read the upper triangle of H; a
+    # matrix penalty added in full would leave a lower part that the
+    # fallback's symmetrisation counts twice.
+    import sklearn_nullspace._lm as lm
+
+    seen = []
+    original = lm._damped_step
+
+    def recording(H, grad, lam):
+        seen.append(H.copy())
+        return original(H, grad, lam)
+
+    monkeypatch.setattr(lm, "_damped_step", recording)
+    rng = np.random.default_rng(8)
+    Q = Orthonormal(rng.normal(size=(60, 4))).Q
+    U = rng.normal(size=(60, 2))
+    B = rng.normal(size=(4, 4))
+    lm.levenberg_marquardt_e1(Q, U, (Q.T @ U).T, penalty=B @ B.T, max_iter=3)
+    assert seen and all(np.array_equal(H, np.triu(H)) for H in seen)
