@@ -230,7 +230,6 @@ class _Subproblem:
         self.weights = weights
         self.ridge = alpha / self.basis.svals**2 if alpha > 0 else np.zeros(self.basis.rank)
         self.penalty = self.ridge if alpha > 0 else None
-        self.center = None
         w = np.ones(len(U)) if weights is None else weights
         self.scale = float(w @ (U * U).sum(axis=1))
         self.refine_penalty = None
@@ -255,8 +254,9 @@ class _Subproblem:
         # where OpenBLAS threads only cost -- 70x slower Cholesky when the cores
         # are busy -- and parallelism comes from running starts side by side.
         # It also makes the result independent of n_jobs bit for bit.
+        penalty = self.refine_penalty if refine else self.penalty
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._run(C0, max_iter, tol, lam0, refine)
+            return self._run(C0, max_iter, tol, lam0, penalty)
 
     def run_anchored(self, anchor, max_iter, tol):
         """Continuation from the direct fit down to the anchor weight ``anchor``.
@@ -272,23 +272,23 @@ class _Subproblem:
         with threadpool_limits(limits=1, user_api="blas"):
             for stage, mu in enumerate(path):
                 # ridge C^2 + mu (C - D)^2 = (ridge + mu) (C - mu D / (ridge + mu))^2 + const
-                self.penalty = self.ridge + mu
-                self.center = direct * (mu / self.penalty)
+                penalty = self.ridge + mu
+                center = direct * (mu / penalty)
                 # Intermediate stages only need to land in the right basin.
                 stage_tol = tol if stage == len(path) - 1 else max(tol, _STAGE_TOL)
-                res = self._run(C, max_iter, stage_tol, None)
+                res = self._run(C, max_iter, stage_tol, None, penalty, center)
                 C, n_iter, converged = res.coef, n_iter + res.n_iter, converged and res.converged
         res.n_iter, res.converged = n_iter, converged
         return res
 
-    def _run(self, C0, max_iter, tol, lam0, refine=False):
+    def _run(self, C0, max_iter, tol, lam0, penalty, center=None):
         return levenberg_marquardt_e1(
             self.basis.Q,
             self.U,
             C0,
             weights=self.weights,
-            penalty=self.refine_penalty if refine else self.penalty,
-            center=self.center,
+            penalty=penalty,
+            center=center,
             eps2=self.eps2,
             max_iter=max_iter,
             tol=tol,
