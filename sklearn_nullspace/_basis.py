@@ -22,6 +22,19 @@ __all__ = ["RBFFeatures", "LinearFeatures"]
 _TRANSFORM_BLOCK = 8192
 
 
+def linear_in_features(basis, X, coef):
+    """``basis.transform(X) @ coef.T`` in row blocks.
+
+    Predictions of models linear in their features: the n_samples x n_basis
+    feature matrix never exists at once, only one block of it.
+    """
+    out = np.empty((len(X), len(coef)))
+    for start in range(0, len(X), _TRANSFORM_BLOCK):
+        rows = slice(start, min(start + _TRANSFORM_BLOCK, len(X)))
+        out[rows] = basis.transform(X[rows]) @ coef.T
+    return out
+
+
 class RBFFeatures(TransformerMixin, BaseEstimator):
     """Normalised Gaussian radial basis functions.
 

@@ -44,7 +44,7 @@ from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted, validate_data
 from threadpoolctl import threadpool_limits
 
-from sklearn_nullspace._basis import RBFFeatures
+from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._lm import CHUNK_SIZE, Orthonormal, levenberg_marquardt_e1
 from sklearn_nullspace._local import (
     mixture_weights,
@@ -79,9 +79,8 @@ _CURVATURE_STEP = 1e-3
 # Mean squared second derivative per unit-norm direction, relative to
 # n_features^2 / var(x)^2, below which the features count as uncurved.
 _CURVATURE_NOISE = 1e-8
-# Samples per block in the local-differences estimate and in predict.
+# Samples per block in the local-differences estimate.
 _NEIGHBOUR_BLOCK = 8192
-_PREDICT_BLOCK = 8192
 # LM iterations every start gets before the best are continued (robustness
 # benchmark: 15 kept the quality of 30 at 75 % of the time; 8 lost some).
 _SCREEN_ITER = 15
@@ -304,12 +303,7 @@ class _ParametricComponent:
         self.coef = coef
 
     def predict(self, X):
-        # In row blocks: no n_samples x n_basis array at prediction time.
-        out = np.empty((len(X), len(self.coef)))
-        for start in range(0, len(X), _PREDICT_BLOCK):
-            rows = slice(start, min(start + _PREDICT_BLOCK, len(X)))
-            out[rows] = self.basis.transform(X[rows]) @ self.coef.T
-        return out
+        return linear_in_features(self.basis, X, self.coef)
 
 
 class _LocalLinearComponent:

@@ -24,7 +24,7 @@ from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
-from sklearn_nullspace._basis import RBFFeatures
+from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._lm import CHUNK_SIZE, khatri_rao_rows, triangular_factor
 from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
 from sklearn_nullspace._validation import as_2d_targets, check_targets
@@ -306,11 +306,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         check_is_fitted(self)
         X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
         if self.model == "parametric":
-            # In row blocks: no n_samples x n_basis array at prediction time.
-            out = np.empty((len(X), len(self.coef_)))
-            for start in range(0, len(X), CHUNK_SIZE):
-                rows = slice(start, min(start + CHUNK_SIZE, len(X)))
-                out[rows] = self.basis_.transform(X[rows]) @ self.coef_.T
+            out = linear_in_features(self.basis_, X, self.coef_)
         else:
             mix = mixture_weights(X, self.centers_, self.sigma2)
             out = np.zeros((len(X), self.local_coefs_.shape[1]))

@@ -100,3 +100,12 @@ def test_whole_fit_memory_stays_near_one_feature_matrix():
         finally:
             tracemalloc.stop()
     assert peak < 2.5 * n * m * 8
+
+
+def test_predictions_in_row_blocks_are_exact(monkeypatch):
+    X = np.random.default_rng(3).uniform(-1, 1, size=(500, 3))
+    rbf = RBFFeatures(10, random_state=0).fit(X)
+    coef = np.random.default_rng(4).normal(size=(3, 10))
+    whole = rbf.transform(X) @ coef.T
+    monkeypatch.setattr(_basis, "_TRANSFORM_BLOCK", 7)
+    np.testing.assert_allclose(_basis.linear_in_features(rbf, X, coef), whole, rtol=1e-12)
