@@ -63,10 +63,14 @@ from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
 from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
+from sklearn_nullspace._nullspace import _Subproblem, curvature_gram
 from sklearn_nullspace.datasets import make_planar_arm, make_toy
 from sklearn_nullspace.metrics import nullspace_error, projection_error
 
 SUCCESS = 1e-3
+# A fit is at the optimum when its E1 is at most this factor above the E1 that
+# the same objective reaches from the truth (see `optimum_e1`).
+AT_OPTIMUM = 1.1
 MAX_ITER = 300
 RCOND = 1e-10  # as the estimator (_nullspace._RCOND)
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
@@ -81,6 +85,12 @@ KINDS = {
     "planar_arm": (
         3000,
         "make_planar_arm() (xy, x_theta, y_theta), RBFFeatures(36) k-means per group",
+    ),
+    "planar_arm_short": (
+        4000,
+        "make_planar_arm(n_trajectories=160, n_steps=10): the same plant, task spaces "
+        "and 1600 samples per group, in shorter demonstrations; RBFFeatures(36) k-means "
+        "per group",
     ),
 }
 
@@ -127,6 +137,9 @@ def make_problem(kind, seed):
         return make_toy(policy="sinusoidal", random_state=seed), RBFFeatures(36, centers="grid")
     if kind == "planar_arm":
         return make_planar_arm(random_state=seed), RBFFeatures(36, random_state=seed)
+    if kind == "planar_arm_short":
+        data = make_planar_arm(n_trajectories=160, n_steps=10, random_state=seed)
+        return data, RBFFeatures(36, random_state=seed)
     raise ValueError(f"unknown problem kind {kind!r}; valid kinds are {list(KINDS)}.")
 
 
@@ -192,6 +205,42 @@ def _run_direct_lm(data, basis, config):
     return rows, elapsed
 
 
+def optimum_e1(data, basis, smoothing_levels):
+    """E1 that each objective reaches from the least-squares fit of the true ns.
+
+    For each smoothing level, the estimator's own pipeline after its start
+    search (LM on E1, then the curvature-penalised refinement when
+    ``smoothing > 0``), started from the truth instead of the searched starts.
+    We cannot know the global minimum of E1; the minimum in the truth's basin
+    is the one that matters, so a fit whose E1 is at most ``AT_OPTIMUM`` times
+    this value has found it (or a lower one), and a fit far above it is
+    stuck in a local minimum: a solver failure. Returns ``{(label,
+    smoothing): e1}``.
+    """
+    out = {}
+    for label in np.unique(data.groups):
+        mask = data.groups == label
+        X, U, ns = data.X[mask], data.U[mask], data.ns[mask]
+        fitted = clone(basis).fit(X)
+        for smoothing in smoothing_levels:
+            sub = _Subproblem(
+                fitted.transform(X), U, None, 0.0, RCOND, smoothing,
+                lambda ortho: curvature_gram(fitted.transform, X, ortho),
+            )
+            res = sub.run(sub.least_squares(ns), MAX_ITER, 1e-10)
+            if sub.refine_penalty is not None:
+                res = sub.run(res.coef, MAX_ITER, 1e-10, refine=True)
+            out[label, smoothing] = projection_error(U, sub.basis.Q @ res.coef.T)
+    return out
+
+
+def _smoothing_of(config):
+    """Smoothing of a configuration's objective (None: no optimum to compare)."""
+    if config in ESTIMATOR_CONFIGS:
+        return ESTIMATOR_CONFIGS[config][2]
+    return 0.0 if config == RAW else None
+
+
 def run_problem(kind, index, configs):
     """All configurations on one problem; returns a list of CSV rows."""
     seed = KINDS[kind][0] + index
@@ -201,6 +250,8 @@ def run_problem(kind, index, configs):
         warnings.simplefilter("ignore")
         data, basis = make_problem(kind, seed)
         n_groups = len(np.unique(data.groups))
+        levels = sorted({_smoothing_of(c) for c in configs} - {None})
+        optimum = optimum_e1(data, basis, levels)
         for config in configs:
             if config in ESTIMATOR_CONFIGS:
                 init, n_restarts, smoothing = ESTIMATOR_CONFIGS[config]
@@ -208,6 +259,8 @@ def run_problem(kind, index, configs):
             else:
                 rows, elapsed = _run_direct_lm(data, basis, config)
             for label, row in rows:
+                smoothing = _smoothing_of(config)
+                row["e1_optimum"] = np.nan if smoothing is None else optimum[label, smoothing]
                 out.append(
                     dict(
                         kind=kind,
@@ -230,6 +283,7 @@ def summarise(df):
     rows = []
     for (kind, config), g in df.groupby(["kind", "config"], sort=False):
         ok = int((g.e_ns < SUCCESS).sum())
+        ratio = g.e1 / g.e1_optimum
         # time per group: fit time / groups, averaged over the fits
         fits = g.drop_duplicates(["problem"])
         rows.append(
@@ -246,6 +300,8 @@ def summarise(df):
                 mean_cpu_time=float(fits.cpu_time_per_group.mean()),
                 not_converged=int((~g.converged).sum()),
                 mean_flipped=float(g.flipped.mean()),
+                n_at_optimum=int((ratio <= AT_OPTIMUM).sum()) if ratio.notna().all() else -1,
+                max_ratio=float(ratio.max()) if ratio.notna().all() else np.nan,
                 _order=order.get(config, len(order)),
             )
         )
@@ -274,13 +330,23 @@ def markdown_table(summary, kind):
 
 
 def extra_table(summary, kind):
-    """Supplementary columns: runs stopped by max_iter, wrong-way predictions."""
+    """Supplementary columns: at the optimum, runs stopped by max_iter, wrong-way predictions."""
     lines = [
-        "| configuration | LM runs stopped at max_iter | mean fraction of samples with v.ns < 0 |",
-        "|---|---|---|",
+        f"| configuration | groups at the optimum (E1 <= {AT_OPTIMUM} x truth-started) "
+        "| max E1 / truth-started E1 | LM runs stopped at max_iter "
+        "| mean fraction of samples with v.ns < 0 |",
+        "|---|---|---|---|---|",
     ]
     for _, r in summary[summary.kind == kind].iterrows():
-        lines.append(f"| {r.config} | {r.not_converged}/{r.n_groups} | {r.mean_flipped:.2e} |")
+        if r.n_at_optimum < 0:
+            optimum = "n/a | n/a"
+        else:
+            share = 100 * r.n_at_optimum / r.n_groups
+            optimum = f"{r.n_at_optimum}/{r.n_groups} ({share:.0f} %) | {r.max_ratio:.3g}"
+        lines.append(
+            f"| {r.config} | {optimum} | {r.not_converged}/{r.n_groups} "
+            f"| {r.mean_flipped:.2e} |"
+        )
     return "\n".join(lines)
 
 
@@ -351,6 +417,13 @@ def write_report(df, summary, out_dir, *, command, n_problems, n_jobs, wall_time
         f"- `{ORACLE}` / `{REFERENCE}`: start = least-squares fit of the true ns "
         "on the orthonormalised features; the reference row is that start without LM "
         "(the best E_ns the basis represents), not a solver.",
+        "- at the optimum: the fit's E1 is at most "
+        f"{AT_OPTIMUM} x the E1 that the same objective (same smoothing) reaches when "
+        "started from the least-squares fit of the true ns (the estimator's LM, then "
+        "its curvature-penalised refinement if smoothing > 0). A group below 1e-3 "
+        "E_ns needs both the right basin and an objective whose minimum is near ns; "
+        "a group at the optimum whose E_ns is above 1e-3 is a property of the data "
+        "and the basis (E1's minimum is not at ns), not a solver failure.",
         "",
     ]
     for kind in [k for k in KINDS if k in set(df.kind)]:
@@ -364,7 +437,7 @@ def write_report(df, summary, out_dir, *, command, n_problems, n_jobs, wall_time
             extra_table(summary, kind),
             "",
         ]
-        if kind == "planar_arm":
+        if kind.startswith("planar_arm"):
             parts += ["Per task space (groups at E_ns<1e-3, median E_ns):", ""]
             parts += [per_group_table(df, kind), ""]
     text = "\n".join(parts)

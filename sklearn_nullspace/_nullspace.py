@@ -79,11 +79,21 @@ _CURVATURE_STEP = 1e-3
 # Mean squared second derivative per unit-norm direction, relative to
 # n_features^2 / var(x)^2, below which the features count as uncurved.
 _CURVATURE_NOISE = 1e-8
-# Samples per block in the local-differences estimate.
-_NEIGHBOUR_BLOCK = 8192
+# Neighbourhood sizes of the local-differences starts: 30 resolves a
+# constraint that varies with the state; 100 averages out the spread of the
+# first samples of trajectories that start apart (toy sinusoidal problems:
+# two groups of 40 that stalled in local minima from 30 neighbours alone).
+_NEIGHBOURHOOD_SIZES = (30, 100)
+# Neighbour rows (samples x neighbours) per block in the local-differences
+# estimate: bounds its (block, n_neighbors, d) temporaries.
+_NEIGHBOUR_BLOCK = 8192 * 30
 # LM iterations every start gets before the best are continued (robustness
 # benchmark: 15 kept the quality of 30 at 75 % of the time; 8 lost some).
 _SCREEN_ITER = 15
+# Rounds of restarts from the fit of the kept fit's own projections, and the
+# relative decrease of the objective a restart must bring to be kept.
+_REPROJECT_ROUNDS = 3
+_REPROJECT_GAIN = 1e-6
 # Relative tolerance of the intermediate stages of the anchored continuation.
 _STAGE_TOL = 1e-4
 
@@ -108,39 +118,55 @@ def local_nullspace_targets(X, U, rank, n_neighbors=30):
     rank : int or sequence of int
         Assumed task-space dimension ``k`` (1 <= k < d); a sequence gives one
         estimate per rank from one neighbour search and one set of local fits.
-    n_neighbors : int, default=30
-        Neighbourhood size (the sample itself included).
+    n_neighbors : int or sequence of int, default=30
+        Neighbourhood size (the sample itself included); a sequence gives one
+        estimate per size from one neighbour search (of the largest).
 
     Returns
     -------
     ns_estimate : ndarray of shape (n_samples, d), or a list of them
-        One per rank when ``rank`` is a sequence.
+        A list when ``rank`` or ``n_neighbors`` is a sequence, ordered by
+        neighbourhood size first: ``[(size_0, rank_0), (size_0, rank_1), ...]``.
     """
+    single = isinstance(rank, numbers.Integral) and isinstance(n_neighbors, numbers.Integral)
     ranks = [rank] if isinstance(rank, numbers.Integral) else list(rank)
-    outs = [np.empty_like(U) for _ in ranks]
-    n_neighbors = min(n_neighbors, len(X))
-    if n_neighbors <= X.shape[1] + 1:
-        outs = [U.copy() for _ in ranks]
-        return outs[0] if isinstance(rank, numbers.Integral) else outs
-    nn = NearestNeighbors(n_neighbors=n_neighbors).fit(X)
-    # Blocks of samples bound the (block, n_neighbors, d) temporaries.
-    for start in range(0, len(X), _NEIGHBOUR_BLOCK):
-        rows = slice(start, min(start + _NEIGHBOUR_BLOCK, len(X)))
-        idx = nn.kneighbors(X[rows], return_distance=False)
-        offsets = X[idx] - X[rows, None, :]
-        design = np.concatenate([np.ones(offsets.shape[:2] + (1,)), offsets], axis=2)
-        gram = np.einsum("nki,nkj->nij", design, design)
-        # A tiny ridge keeps degenerate neighbourhoods (collinear states) solvable.
-        gram += 1e-10 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(design.shape[2])
-        local = U[idx]
-        coef = np.linalg.solve(gram, np.einsum("nki,nkj->nij", design, local))
-        residuals = local - np.einsum("nki,nij->nkj", design, coef)
-        _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", residuals, residuals))
-        u = U[rows]
-        for out, k in zip(outs, ranks):
-            task = vecs[:, :, -k:]  # largest spread: the task directions
-            out[rows] = u - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, u))
-    return outs[0] if isinstance(rank, numbers.Integral) else outs
+    sizes = [n_neighbors] if isinstance(n_neighbors, numbers.Integral) else list(n_neighbors)
+    sizes = [min(k, len(X)) for k in sizes]
+    outs = [[np.empty_like(U) for _ in ranks] for _ in sizes]
+    usable = [k > X.shape[1] + 1 for k in sizes]
+    if any(usable):
+        nn = NearestNeighbors(n_neighbors=max(sizes)).fit(X)
+        block = max(1, _NEIGHBOUR_BLOCK // max(sizes))
+        for start in range(0, len(X), block):
+            rows = slice(start, min(start + block, len(X)))
+            nearest = nn.kneighbors(X[rows], return_distance=False)  # sorted by distance
+            for out, k, ok in zip(outs, sizes, usable):
+                if ok:
+                    _remove_task_directions(X, U, rows, nearest[:, :k], ranks, out)
+    for out, ok in zip(outs, usable):
+        if not ok:  # too few neighbours for an affine fit: nothing to remove
+            out[:] = [U.copy() for _ in ranks]
+    flat = [estimate for out in outs for estimate in out]
+    return flat[0] if single else flat
+
+
+def _remove_task_directions(X, U, rows, idx, ranks, outs):
+    """One block of :func:`local_nullspace_targets` for one neighbourhood size."""
+    offsets = X[idx] - X[rows, None, :]
+    design = np.concatenate([np.ones(offsets.shape[:2] + (1,)), offsets], axis=2)
+    design_t = design.transpose(0, 2, 1)
+    # Batched matmul, not einsum: several times faster for these small products.
+    gram = design_t @ design
+    # A tiny ridge keeps degenerate neighbourhoods (collinear states) solvable.
+    gram += 1e-10 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(design.shape[2])
+    local = U[idx]
+    coef = np.linalg.solve(gram, design_t @ local)
+    residuals = local - design @ coef
+    _, vecs = np.linalg.eigh(residuals.transpose(0, 2, 1) @ residuals)
+    u = U[rows]
+    for out, k in zip(outs, ranks):
+        task = vecs[:, :, -k:]  # largest spread: the task directions
+        out[rows] = u - np.einsum("nik,nk->ni", task, np.einsum("nik,ni->nk", task, u))
 
 
 def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
@@ -242,6 +268,17 @@ class _Subproblem:
                 self.refine_penalty = P
         mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
         self.eps2 = 1e-12 * mean_sq
+
+    def exact(self, res):
+        """Whether an LM result is in the zero-residual basin."""
+        return res.e1 <= _ZERO_RESIDUAL * self.scale
+
+    def reprojected_start(self, C):
+        """Least-squares fit of ``P~ u`` under the model with coefficients ``C``."""
+        V = self.basis.Q @ C.T
+        vv = np.einsum("ij,ij->i", V, V)
+        coef = np.einsum("ij,ij->i", V, self.U) / np.maximum(vv, self.eps2)
+        return self.least_squares(V * coef[:, None])
 
     def least_squares(self, T):
         """Coefficients of the (weighted) least-squares fit of targets ``T``."""
@@ -571,8 +608,10 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             )
         else:
             starts = [self._starts(sub, targets, rng) for sub, targets in problems]
-            results = self._run_starts([p for p, _ in problems], starts)
-            results = self._refine([p for p, _ in problems], results)
+            subs = [p for p, _ in problems]
+            results = self._run_starts(subs, starts)
+            results = self._reproject(subs, results)
+            results = self._refine(subs, results)
         self._store(X, U, groups, problems, owners, results, locals_)
         return self
 
@@ -586,7 +625,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             targets.append(Ug)
         if self.init in ("auto", "differences"):
             # All ranks from one neighbour search (the costly part at large n).
-            targets += local_nullspace_targets(Xg, Ug, range(1, Ug.shape[1]))
+            targets += local_nullspace_targets(
+                Xg, Ug, range(1, Ug.shape[1]), n_neighbors=_NEIGHBOURHOOD_SIZES
+            )
         return targets or [Ug]
 
     def _starts(self, sub, targets, rng):
@@ -617,7 +658,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 by_problem[i].append(res)
 
         def exact(i):
-            return min(r.e1 for r in by_problem[i]) <= _ZERO_RESIDUAL * subs[i].scale
+            return any(subs[i].exact(r) for r in by_problem[i])
 
         by_problem = [[] for _ in subs]
         screen([(i, C0) for i, (base, _) in enumerate(starts) for C0 in base])
@@ -644,6 +685,39 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 res.n_iter += screen_iter
                 by_problem[i][j] = res
         return [min(runs, key=lambda r: r.objective) for runs in by_problem]
+
+    def _reproject(self, subs, results):
+        """Restart each kept fit from the fit of its own projections ``P~ u``.
+
+        A local minimum of E1 often has ``v`` pointing against ``ns`` along a
+        whole trajectory (``v . u < 0`` there): to turn round, ``v`` would have
+        to pass through zero, where E1 jumps, so LM cannot leave. The
+        projections ``P~_n u_n = (v_n . u_n / ||v_n||^2) v_n`` are the same
+        for ``v`` and ``-v`` and point the right way, so their least-squares
+        fit starts LM on the other side of that wall. A restart is kept only
+        if it lowers the objective; at most ``_REPROJECT_ROUNDS`` rounds.
+        In ``benchmarks/bench_step1_robustness.py`` this took 4 of the toy
+        sinusoidal groups that stalled out of their local minima.
+        """
+        results = list(results)
+        parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
+        todo = [i for i, sub in enumerate(subs) if not sub.exact(results[i])]
+        for _ in range(_REPROJECT_ROUNDS):
+            if not todo:
+                break
+            restarted = parallel(
+                delayed(subs[i].run)(subs[i].reprojected_start(results[i].coef),
+                                     self.max_iter, self.tol)
+                for i in todo
+            )
+            improved = []
+            for i, res in zip(todo, restarted):
+                if res.objective < (1.0 - _REPROJECT_GAIN) * results[i].objective:
+                    res.n_iter += results[i].n_iter
+                    results[i] = res
+                    improved.append(i)
+            todo = [i for i in improved if not subs[i].exact(results[i])]
+        return results
 
     def _refine(self, subs, results):
         """Continue each kept fit with the curvature penalty (``smoothing > 0``).

@@ -25,12 +25,15 @@ def test_bench_step1_robustness_smoke(tmp_path):
     assert csv.is_file() and md.is_file()
 
     rows = pd.read_csv(csv)
-    # 1 problem per kind: 2 + 2 + 3 groups, for each of the 2 configurations
-    assert len(rows) == 2 * (2 + 2 + 3)
+    # 1 problem per kind: 2 + 2 + 3 + 3 groups, for each of the 2 configurations
+    assert len(rows) == 2 * (2 + 2 + 3 + 3)
     assert set(rows.kind) == set(bench.KINDS)
     assert set(rows.config) == {bench.ALIASES["toolbox"], bench.ALIASES["auto"]}
-    for col in ["e_ns", "e1", "n_iter", "time_per_group", "cpu_time_per_group"]:
+    for col in ["e_ns", "e1", "e1_optimum", "n_iter", "time_per_group", "cpu_time_per_group"]:
         assert np.isfinite(rows[col]).all(), col
+    # the truth-started optimum of each objective is a real minimum: no
+    # solver configuration gets far below it
+    assert (rows.e1 >= 0.5 * rows.e1_optimum - 1e-12).all()
     assert (rows.time_per_group > 0).all()
 
     report = md.read_text()
@@ -38,6 +41,7 @@ def test_bench_step1_robustness_smoke(tmp_path):
     for kind in bench.KINDS:
         assert f"## {kind}" in report
     assert "| configuration | groups at E_ns<1e-3 |" in report
+    assert "groups at the optimum" in report
     assert " nan " not in report.lower()
     assert np.isfinite(summary[["median_e_ns", "max_e_ns", "mean_e1", "mean_time"]]).all().all()
 

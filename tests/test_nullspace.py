@@ -20,7 +20,7 @@ def test_local_differences_recover_ns_under_constant_constraint(attractor_demos)
 def test_local_differences_blocks_do_not_change_the_result(attractor_demos, monkeypatch):
     d = attractor_demos
     whole = step1.local_nullspace_targets(d["X"], d["U"], rank=1)
-    monkeypatch.setattr(step1, "_NEIGHBOUR_BLOCK", 37)
+    monkeypatch.setattr(step1, "_NEIGHBOUR_BLOCK", 37 * 30)  # 37 samples of 30 neighbours
     np.testing.assert_array_equal(step1.local_nullspace_targets(d["X"], d["U"], rank=1), whole)
 
 
@@ -40,7 +40,8 @@ def test_exact_start_skips_restarts(attractor_demos, monkeypatch):
     est = NullspaceComponentRegressor(LinearFeatures(), n_restarts=8, random_state=0)
     est.fit(d["X"][mask], d["U"][mask])
     assert est.training_error_[0] < 1e-20
-    assert len(calls) <= 2  # direct + one local-differences start (d = 2)
+    # direct + one local-differences start per neighbourhood size (d = 2)
+    assert len(calls) <= 1 + len(step1._NEIGHBOURHOOD_SIZES)
 
 
 def _two_dimensional_nullspace_demos(seed, n_traj=40, n_steps=20):
