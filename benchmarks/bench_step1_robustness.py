@@ -69,8 +69,10 @@ from sklearn_nullspace.metrics import nullspace_error, projection_error
 
 SUCCESS = 1e-3
 # A fit is at the optimum when its E1 is at most this factor above the E1 that
-# the same objective reaches from the truth (see `optimum_e1`).
-AT_OPTIMUM = 1.1
+# the same objective reaches from the truth (see `optimum_e1`). The fits we saw
+# stuck in another basin were 8-150x above it; nearby minima were within 1.32x
+# and had the truth-started fit's E_ns to within a factor of 2.5.
+AT_OPTIMUM = 1.5
 MAX_ITER = 300
 RCOND = 1e-10  # as the estimator (_nullspace._RCOND)
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
