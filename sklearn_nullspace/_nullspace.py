@@ -17,7 +17,11 @@ minima. How we find the global one (measured in
   global minimum and are not used;
 - the deterministic starts run a short screening phase first; the
   perturbed ones only where none of them fitted exactly; the best continue,
-  and the one with the lowest training E1 is kept.
+  and the one with the lowest training E1 is kept;
+- a kept fit that points against ``u`` at some sample (``v . u < 0``, while
+  ``ns . u = ||ns||^2 >= 0``) is restarted from the fit of its own
+  projections ``P~ u`` and from wider local differences, which leads out of
+  the local minima we met (``NullspaceComponentRegressor._escape``).
 
 Local-differences start. Trajectories with different task commands that
 pass through the same region differ in their actions by ``A^+ (b_n - b_m)``,
@@ -42,7 +46,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted, validate_data
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._lm import CHUNK_SIZE, Orthonormal, levenberg_marquardt_e1
@@ -79,23 +83,40 @@ _CURVATURE_STEP = 1e-3
 # Mean squared second derivative per unit-norm direction, relative to
 # n_features^2 / var(x)^2, below which the features count as uncurved.
 _CURVATURE_NOISE = 1e-8
-# Neighbourhood sizes of the local-differences starts: 30 resolves a
-# constraint that varies with the state; 100 averages out the spread of the
-# first samples of trajectories that start apart (toy sinusoidal problems:
-# two groups of 40 that stalled in local minima from 30 neighbours alone).
-_NEIGHBOURHOOD_SIZES = (30, 100)
+# Neighbourhood size of the local-differences starts (resolves a constraint
+# that varies with the state), and the wider one of the escape starts, which
+# averages out the spread of the first samples of trajectories that start
+# apart (toy sinusoidal problems: two groups of 40 that stalled in local
+# minima from 30 neighbours alone; as a search start it displaced better ones).
+_NEIGHBOURS = 30
+_WIDE_NEIGHBOURS = 100
 # Neighbour rows (samples x neighbours) per block in the local-differences
 # estimate: bounds its (block, n_neighbors, d) temporaries.
 _NEIGHBOUR_BLOCK = 8192 * 30
 # LM iterations every start gets before the best are continued (robustness
 # benchmark: 15 kept the quality of 30 at 75 % of the time; 8 lost some).
 _SCREEN_ITER = 15
-# Rounds of restarts from the fit of the kept fit's own projections, and the
+# Rounds of escape restarts (NullspaceComponentRegressor._escape), and the
 # relative decrease of the objective a restart must bring to be kept.
-_REPROJECT_ROUNDS = 3
-_REPROJECT_GAIN = 1e-6
+_ESCAPE_ROUNDS = 3
+_ESCAPE_GAIN = 1e-2
 # Relative tolerance of the intermediate stages of the anchored continuation.
 _STAGE_TOL = 1e-4
+
+
+_CONTROLLER = []
+
+
+def _one_blas_thread():
+    """Context manager limiting BLAS to one thread.
+
+    The controller (which scans the loaded libraries, ~3 ms) is made once
+    per process: a fit runs dozens of short LM runs, and scanning for each
+    took 7 % of a small fit.
+    """
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
 
 
 def local_nullspace_targets(X, U, rank, n_neighbors=30):
@@ -273,6 +294,11 @@ class _Subproblem:
         """Whether an LM result is in the zero-residual basin."""
         return res.e1 <= _ZERO_RESIDUAL * self.scale
 
+    def wrong_way(self, C):
+        """Whether the model with coefficients ``C`` has any ``v . u < 0``."""
+        V = self.basis.Q @ C.T
+        return bool(np.any(np.einsum("ij,ij->i", V, self.U) < 0))
+
     def reprojected_start(self, C):
         """Least-squares fit of ``P~ u`` under the model with coefficients ``C``."""
         V = self.basis.Q @ C.T
@@ -291,7 +317,7 @@ class _Subproblem:
         # are busy -- and parallelism comes from running starts side by side.
         # It also makes the result independent of n_jobs bit for bit.
         penalty = self.refine_penalty if refine else self.penalty
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _one_blas_thread():
             return self._run(C0, max_iter, tol, lam0, penalty)
 
     def run_anchored(self, anchor, max_iter, tol):
@@ -305,7 +331,7 @@ class _Subproblem:
         direct = self.least_squares(self.U)
         path = _anchor_path(anchor)
         C, n_iter, converged = direct, 0, True
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _one_blas_thread():
             for stage, mu in enumerate(path):
                 # ridge C^2 + mu (C - D)^2 = (ridge + mu) (C - mu D / (ridge + mu))^2 + const
                 penalty = self.ridge + mu
@@ -330,6 +356,26 @@ class _Subproblem:
             tol=tol,
             lam0=lam0,
         )
+
+
+class _WideTargets:
+    """Local-differences estimates of one group from ``_WIDE_NEIGHBOURS``
+    neighbours, computed on first use and shared by the group's subproblems."""
+
+    def __init__(self, X, U):
+        self.X, self.U, self._targets = X, U, None
+
+    def rows(self, keep):
+        """A callable returning the estimates at the rows ``keep``."""
+
+        def targets():
+            if self._targets is None:
+                self._targets = local_nullspace_targets(
+                    self.X, self.U, range(1, self.U.shape[1]), n_neighbors=_WIDE_NEIGHBOURS
+                )
+            return [T[keep] for T in self._targets]
+
+        return targets
 
 
 class _ParametricComponent:
@@ -564,6 +610,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             Xg, Ug = X[mask], U[mask]
             _check_group_data(label, Xg, Ug, self.model)
             targets = [Ug] if self._anchored() else self._initial_targets(Xg, Ug)
+            wide = _WideTargets(Xg, Ug) if self.init in ("auto", "differences") else None
             if self.model == "parametric":
                 basis = clone(self.basis) if self.basis is not None else RBFFeatures()
                 _seed_basis(basis, basis_seed)
@@ -584,7 +631,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 sub = _Subproblem(
                     features, Ug, None, self.alpha, _RCOND, self.smoothing, curvature, owned
                 )
-                problems.append((sub, targets))
+                problems.append((sub, targets, wide and wide.rows(slice(None))))
                 owners.append((label, 0))
             else:
                 centers = place_centers(Xg, self.sigma2)
@@ -598,19 +645,21 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                         continue
                     feats = with_bias(Xg[keep] - centers[m])
                     sub = _Subproblem(feats, Ug[keep], weights[keep, m], self.alpha, _RCOND)
-                    problems.append((sub, [T[keep] for T in targets]))
+                    problems.append(
+                        (sub, [T[keep] for T in targets], wide and wide.rows(keep))
+                    )
                     owners.append((label, m))
 
         if self._anchored():
             results = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
                 delayed(sub.run_anchored)(self.anchor, self.max_iter, self.tol)
-                for sub, _ in problems
+                for sub, _, _ in problems
             )
         else:
-            starts = [self._starts(sub, targets, rng) for sub, targets in problems]
-            subs = [p for p, _ in problems]
+            starts = [self._starts(sub, targets, rng) for sub, targets, _ in problems]
+            subs = [p[0] for p in problems]
             results = self._run_starts(subs, starts)
-            results = self._reproject(subs, results)
+            results = self._escape(subs, [p[2] for p in problems], results)
             results = self._refine(subs, results)
         self._store(X, U, groups, problems, owners, results, locals_)
         return self
@@ -626,7 +675,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         if self.init in ("auto", "differences"):
             # All ranks from one neighbour search (the costly part at large n).
             targets += local_nullspace_targets(
-                Xg, Ug, range(1, Ug.shape[1]), n_neighbors=_NEIGHBOURHOOD_SIZES
+                Xg, Ug, range(1, Ug.shape[1]), n_neighbors=_NEIGHBOURS
             )
         return targets or [Ug]
 
@@ -686,37 +735,73 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 by_problem[i][j] = res
         return [min(runs, key=lambda r: r.objective) for runs in by_problem]
 
-    def _reproject(self, subs, results):
-        """Restart each kept fit from the fit of its own projections ``P~ u``.
+    def _escape(self, subs, escapes, results):
+        """Restart kept fits that point the wrong way somewhere.
 
-        A local minimum of E1 often has ``v`` pointing against ``ns`` along a
-        whole trajectory (``v . u < 0`` there): to turn round, ``v`` would have
-        to pass through zero, where E1 jumps, so LM cannot leave. The
-        projections ``P~_n u_n = (v_n . u_n / ||v_n||^2) v_n`` are the same
-        for ``v`` and ``-v`` and point the right way, so their least-squares
-        fit starts LM on the other side of that wall. A restart is kept only
-        if it lowers the objective; at most ``_REPROJECT_ROUNDS`` rounds.
-        In ``benchmarks/bench_step1_robustness.py`` this took 4 of the toy
-        sinusoidal groups that stalled out of their local minima.
+        ``ns . u = ||ns||^2 >= 0``, so a fit with ``v . u < 0`` at some
+        sample is wrong there. Such a local minimum often has ``v`` pointing
+        against ``ns`` along a whole trajectory: to turn round, ``v`` would
+        have to pass through zero, where E1 jumps, so LM cannot leave. Two
+        kinds of start lead out:
+
+        - the fit of the kept fit's own projections ``P~_n u_n = (v_n . u_n /
+          ||v_n||^2) v_n``, which are the same for ``v`` and ``-v`` and point
+          the right way;
+        - the local-differences estimates from a wider neighbourhood
+          (``escapes``, computed only when needed).
+
+        A restart is kept if it lowers the objective by ``_ESCAPE_GAIN``
+        (relative); the projection restart is repeated from an improved fit,
+        at most ``_ESCAPE_ROUNDS`` rounds. In
+        ``benchmarks/bench_step1_robustness.py`` this took the toy sinusoidal
+        groups that had stalled 8-150x above the E1 reached from the truth
+        to within 1.3x of it; fits with no wrong-way sample (the planar arm)
+        never pay for it.
         """
         results = list(results)
         parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
-        todo = [i for i, sub in enumerate(subs) if not sub.exact(results[i])]
-        for _ in range(_REPROJECT_ROUNDS):
+
+        def needed(i):
+            return not subs[i].exact(results[i]) and subs[i].wrong_way(results[i].coef)
+
+        todo = [i for i in range(len(subs)) if needed(i)]
+        for round_ in range(_ESCAPE_ROUNDS):
             if not todo:
                 break
+            jobs = []
+            for i in todo:
+                jobs.append((i, subs[i].reprojected_start(results[i].coef)))
+                if round_ == 0 and escapes[i] is not None:
+                    jobs += [(i, subs[i].least_squares(T)) for T in escapes[i]()]
+            # Screened like the search's starts; only those already below the
+            # kept fit go on (every restart that ended lower in the benchmark
+            # was, or had a partner start that was, after 15 iterations).
+            screen_iter = min(_SCREEN_ITER, self.max_iter)
             restarted = parallel(
-                delayed(subs[i].run)(subs[i].reprojected_start(results[i].coef),
-                                     self.max_iter, self.tol)
-                for i in todo
+                delayed(subs[i].run)(C0, screen_iter, self.tol) for i, C0 in jobs
             )
-            improved = []
-            for i, res in zip(todo, restarted):
-                if res.objective < (1.0 - _REPROJECT_GAIN) * results[i].objective:
+            go_on = [
+                k for k, ((i, _), res) in enumerate(zip(jobs, restarted))
+                if not res.converged and res.objective < results[i].objective
+            ]
+            if self.max_iter > screen_iter and go_on:
+                continued = parallel(
+                    delayed(subs[jobs[k][0]].run)(
+                        restarted[k].coef, self.max_iter - screen_iter, self.tol,
+                        restarted[k].lam,
+                    )
+                    for k in go_on
+                )
+                for k, res in zip(go_on, continued):
+                    res.n_iter += screen_iter
+                    restarted[k] = res
+            improved = set()
+            for (i, _), res in zip(jobs, restarted):
+                if res.objective < (1.0 - _ESCAPE_GAIN) * results[i].objective:
                     res.n_iter += results[i].n_iter
                     results[i] = res
-                    improved.append(i)
-            todo = [i for i in improved if not subs[i].exact(results[i])]
+                    improved.add(i)
+            todo = [i for i in sorted(improved) if needed(i)]
         return results
 
     def _refine(self, subs, results):
@@ -748,7 +833,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.n_iter_ = np.zeros(n_groups, dtype=int)
         self.converged_ = np.ones(n_groups, dtype=bool)
         coefs = {label: {} for label in self.groups_}
-        for (label, m), (sub, _), res in zip(owners, problems, results):
+        for (label, m), (sub, _, _), res in zip(owners, problems, results):
             g = int(np.searchsorted(self.groups_, label))
             self.n_iter_[g] += res.n_iter
             self.converged_[g] &= res.converged

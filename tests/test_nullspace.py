@@ -1,5 +1,6 @@
 """Step 1 internals: the local-differences start and the start schedule."""
 
+import pytest
 import numpy as np
 
 import sklearn_nullspace._nullspace as step1
@@ -40,8 +41,8 @@ def test_exact_start_skips_restarts(attractor_demos, monkeypatch):
     est = NullspaceComponentRegressor(LinearFeatures(), n_restarts=8, random_state=0)
     est.fit(d["X"][mask], d["U"][mask])
     assert est.training_error_[0] < 1e-20
-    # direct + one local-differences start per neighbourhood size (d = 2)
-    assert len(calls) <= 1 + len(step1._NEIGHBOURHOOD_SIZES)
+    # direct + one local-differences start (d = 2)
+    assert len(calls) <= 2
 
 
 def _two_dimensional_nullspace_demos(seed, n_traj=40, n_steps=20):
@@ -109,3 +110,27 @@ def test_default_smoothing_beats_none_on_planar_task_space():
         ).fit(data.X, data.U)
         errors[name] = nullspace_error(data.ns, est.predict(data.X))
     assert errors["default"] < 0.5 * errors["none"]
+
+
+@pytest.mark.parametrize("seed, group", [(2010, 0), (2018, 1)])
+def test_escape_leaves_a_wrong_way_local_minimum(seed, group, monkeypatch):
+    # Toy sinusoidal groups where the start search alone stalls 30-150x above
+    # the E1 reached from the truth, pointing against ns on some samples; the
+    # escape restarts (projections, wider local differences) leave it.
+    from sklearn_nullspace import RBFFeatures
+    from sklearn_nullspace.datasets import make_toy
+
+    d = make_toy(policy="sinusoidal", random_state=seed)
+    mask = d.groups == np.unique(d.groups)[group]
+    X, U, ns = d.X[mask], d.U[mask], d.ns[mask]
+
+    def fit():
+        est = NullspaceComponentRegressor(RBFFeatures(36, centers="grid"), random_state=seed)
+        return est.fit(X, U)
+
+    with_escape = fit()
+    monkeypatch.setattr(NullspaceComponentRegressor, "_escape", lambda self, s, e, r: r)
+    without = fit()
+    assert with_escape.training_error_[0] < 0.05 * without.training_error_[0]
+    assert nullspace_error(ns, with_escape.predict(X)) < 1e-3
+    assert nullspace_error(ns, without.predict(X)) > 5e-3
