@@ -331,6 +331,32 @@ def markdown_table(summary, kind):
     return "\n".join(lines)
 
 
+def overview_table(summary):
+    """Every kind side by side: E_ns < 1e-3, at the optimum, CPU time per group."""
+    kinds = [k for k in KINDS if k in set(summary.kind)]
+    lines = [
+        "| configuration | " + " | ".join(kinds) + " |",
+        "|---|" + "---|" * len(kinds),
+    ]
+    configs = [c for c in CONFIGS if c in set(summary.config) and c != REFERENCE]
+    for config in configs:
+        cells = []
+        for kind in kinds:
+            r = summary[(summary.kind == kind) & (summary.config == config)]
+            if r.empty:
+                cells.append("")
+                continue
+            r = r.iloc[0]
+            cell = f"{r.n_ok}/{r.n_groups}"
+            if r.n_at_optimum >= 0:
+                cell += f", {r.n_at_optimum}/{r.n_groups}"
+            if config != ORACLE:
+                cell += f", {1000 * r.mean_cpu_time:.0f} ms"
+            cells.append(cell)
+        lines.append(f"| {config} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def extra_table(summary, kind):
     """Supplementary columns: at the optimum, runs stopped by max_iter, wrong-way predictions."""
     lines = [
@@ -426,6 +452,15 @@ def write_report(df, summary, out_dir, *, command, n_problems, n_jobs, wall_time
         "E_ns needs both the right basin and an objective whose minimum is near ns; "
         "a group at the optimum whose E_ns is above 1e-3 is a property of the data "
         "and the basis (E1's minimum is not at ns), not a solver failure.",
+        "",
+    ]
+    parts += [
+        "## Overview",
+        "",
+        "Per kind: groups at E_ns < 1e-3, groups at the optimum, mean CPU time "
+        "per group.",
+        "",
+        overview_table(summary),
         "",
     ]
     for kind in [k for k in KINDS if k in set(df.kind)]:

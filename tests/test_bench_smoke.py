@@ -41,7 +41,7 @@ def test_bench_step1_robustness_smoke(tmp_path):
     for kind in bench.KINDS:
         assert f"## {kind}" in report
     assert "| configuration | groups at E_ns<1e-3 |" in report
-    assert "groups at the optimum" in report
+    assert "groups at the optimum" in report and "## Overview" in report
     assert " nan " not in report.lower()
     assert np.isfinite(summary[["median_e_ns", "max_e_ns", "mean_e1", "mean_time"]]).all().all()
 
