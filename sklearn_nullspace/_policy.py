@@ -14,6 +14,15 @@ whatever the rank of the constraints: ``v_hat . pi = ||ns||`` holds for the
 true policy whenever ``v`` is parallel to ``ns``.
 
 Rows with ``v_n ~ 0`` carry no direction and are left out.
+
+Weighting. Step 1's estimate of ``v_n`` is never exact, and an error ``dv``
+turns its direction by about ``||dv|| / ||v_n||``: where the nullspace
+component is small, ``v_hat_n`` is mostly error, and the term above asks the
+policy to match a wrong constraint with the full weight of a good one. With
+``weighting="norm"`` (the default) each term is weighted by ``||v_n||^2``,
+which makes it ``(||v_n||^2 - v_n . pi(x_n))^2``: the errors of all terms then
+have about the same size (the weights of generalised least squares), and
+the exact case is unchanged. ``weighting="uniform"`` is the paper's eq. (5).
 """
 
 import copy
@@ -160,6 +169,15 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         GCV, 0.38 with ``1e-6``; toy sinusoidal, 8 seeds: 0.17 with GCV, 0.86
         with ``1e-6``). Tune it with ``GridSearchCV`` and trajectory folds when
         it matters.
+    weighting : {"norm", "uniform"}, default="norm"
+        ``"norm"`` weights each sample by ``||y_n||^2`` (relative to the mean),
+        so that its residual is ``||y_n||^2 - y_n . pi(x_n)``: where the
+        nullspace component is small, step 1's error dominates its direction,
+        and these samples would otherwise constrain the policy as strongly as
+        any other with a wrong direction (module docstring). Toy limit cycle
+        with 1 % noise on x and u, 10 seeds: nUPE 0.55 with ``"uniform"``,
+        0.046 with ``"norm"`` (step 1's E_ns 2e-3 in both).
+        ``"uniform"`` is the paper's eq. (5). Multiplies ``sample_weight``.
     random_state : int, RandomState instance or None, default=None
         Seeds the default basis's k-means.
 
@@ -202,16 +220,19 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         "model": [StrOptions({"parametric", "local_linear"})],
         "sigma2": [Interval(numbers.Real, 0, None, closed="neither")],
         "alpha": [Interval(numbers.Real, 0, None, closed="left"), StrOptions({"gcv"})],
+        "weighting": [StrOptions({"norm", "uniform"})],
         "random_state": ["random_state"],
     }
 
     def __init__(
-        self, basis=None, *, model="parametric", sigma2=0.25, alpha="gcv", random_state=None
+        self, basis=None, *, model="parametric", sigma2=0.25, alpha="gcv", weighting="norm",
+        random_state=None,
     ):
         self.basis = basis
         self.model = model
         self.sigma2 = sigma2
         self.alpha = alpha
+        self.weighting = weighting
         self.random_state = random_state
 
     def fit(self, X, y, sample_weight=None):
@@ -257,6 +278,11 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         informative = (norms > _ZERO_NORM * rms) & (w > 0)
         self.n_dropped_ = int((~informative).sum())
         X, V, w = X[informative], V[informative], w[informative]
+        if self.weighting == "norm":
+            # Relative to the weighted mean, so the total weight (GCV's n)
+            # is unchanged and a weight of 2 still acts like a repeated row.
+            sq = norms[informative] ** 2
+            w = w * sq / (np.sum(w * sq) / np.sum(w))
         if self.model == "parametric":
             basis = clone(self.basis) if self.basis is not None else RBFFeatures(100)
             if "random_state" in basis.get_params() and basis.get_params()["random_state"] is None:

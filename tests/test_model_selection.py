@@ -96,7 +96,9 @@ def _check_choice(gs, true_error):
     )
     scores = gs.cv_results_["mean_test_score"]
     assert np.isfinite(scores).all()
-    assert true_error[chosen] <= 2 * true_error.min(), (
+    # Within 2x of the best, or exact to rounding like it (two settings here
+    # recover the policy to nUPE 1e-11).
+    assert true_error[chosen] <= max(2 * true_error.min(), 1e-9), (
         f"chose {SETTINGS[chosen]} with nUPE {true_error[chosen]:.3g}; best in the "
         f"grid is {SETTINGS[int(np.argmin(true_error))]} with {true_error.min():.3g}; "
         f"scores {np.round(scores, 3).tolist()}, nUPE {np.round(true_error, 3).tolist()}"

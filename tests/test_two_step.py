@@ -160,3 +160,35 @@ def test_alpha_path_equals_separate_fits(attractor_demos, model):
                                    atol=1e-12)
     # different penalties give different policies (the copies do not share coef_)
     assert not np.allclose(path[0].predict(d["X"]), path[2].predict(d["X"]))
+
+
+def _noisy_components(seed, n=2000, noise=0.02):
+    """Nullspace components of an affine policy under two 1-D constraints, plus
+    isotropic errors of a fixed size, as step 1 leaves them."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, size=(n, 2))
+    pi = np.c_[0.3 - X[:, 0], -0.2 - X[:, 1]]
+    directions = np.array([[1.0, 0.0], [np.cos(1.0), np.sin(1.0)]])[rng.integers(0, 2, n)]
+    ns = directions * np.einsum("ij,ij->i", directions, pi)[:, None]
+    return X, pi, ns, ns + noise * rng.standard_normal(ns.shape)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_norm_weighting_discounts_directions_lost_in_the_error(seed):
+    # Where ||ns|| is small the noisy v points anywhere; weighted by ||v||^2
+    # those samples stop pulling the policy (measured 100-1500x lower nUPE).
+    X, pi, ns, V = _noisy_components(seed)
+    errors = {
+        w: unconstrained_policy_error(
+            pi, ConstraintConsistentPolicy(LinearFeatures(), weighting=w).fit(X, V).predict(X)
+        )
+        for w in ("uniform", "norm")
+    }
+    assert errors["norm"] < 0.02 * errors["uniform"]
+
+
+def test_norm_weighting_keeps_exact_data_exact():
+    X, pi, ns, _ = _noisy_components(0)
+    for w in ("uniform", "norm"):
+        est = ConstraintConsistentPolicy(LinearFeatures(), weighting=w, alpha=0.0).fit(X, ns)
+        np.testing.assert_allclose(est.predict(X), pi, atol=1e-10)
