@@ -151,7 +151,25 @@ def _flipped(V, ns):
     return float(np.mean(np.einsum("ij,ij->i", V[big], ns[big]) < 0)) if big.any() else 0.0
 
 
-def _group_row(U, ns, V, n_iter, converged):
+def _error_shares(ns, V, trajectory, step):
+    """Where the squared error sits: the share in the last quarter of each
+    trajectory's steps, and the share of the three worst trajectories."""
+    err = ((V - ns) ** 2).sum(axis=1)
+    total = err.sum()
+    if total <= 0:
+        return np.nan, np.nan
+    last = np.zeros(len(err), dtype=bool)
+    per_trajectory = []
+    for t in np.unique(trajectory):
+        rows = trajectory == t
+        last[rows] = step[rows] >= 0.75 * (step[rows].max() + 1)
+        per_trajectory.append(err[rows].sum())
+    top3 = np.sort(per_trajectory)[::-1][:3].sum()
+    return float(err[last].sum() / total), float(top3 / total)
+
+
+def _group_row(U, ns, V, n_iter, converged, trajectory, step):
+    late, top3 = _error_shares(ns, V, trajectory, step)
     return dict(
         n_samples=len(U),
         e_ns=nullspace_error(ns, V),
@@ -159,6 +177,8 @@ def _group_row(U, ns, V, n_iter, converged):
         n_iter=int(n_iter),
         converged=bool(converged),
         flipped=_flipped(V, ns),
+        late_error_share=late,
+        top3_trajectory_error_share=top3,
     )
 
 
@@ -174,7 +194,8 @@ def _run_estimator(data, basis, seed, init, n_restarts, smoothing):
     for g, label in enumerate(est.groups_):
         mask = data.groups == label
         V = est.predict(data.X[mask], groups=data.groups[mask])
-        row = _group_row(data.U[mask], data.ns[mask], V, est.n_iter_[g], est.converged_[g])
+        row = _group_row(data.U[mask], data.ns[mask], V, est.n_iter_[g], est.converged_[g],
+                         data.trajectory[mask], data.step[mask])
         # the estimator's own training E1 is the same quantity
         row["e1"] = float(est.training_error_[g])
         rows.append((label, row))
@@ -202,7 +223,8 @@ def _run_direct_lm(data, basis, config):
         else:
             res = levenberg_marquardt_e1(Q, U, C0, eps2=eps2, max_iter=MAX_ITER)
             C, n_iter, converged = res.coef, res.n_iter, res.converged
-        rows.append((label, _group_row(U, ns, Q @ C.T, n_iter, converged)))
+        rows.append((label, _group_row(U, ns, Q @ C.T, n_iter, converged,
+                                       data.trajectory[mask], data.step[mask])))
     elapsed = (time.perf_counter() - start, time.process_time() - cpu)
     return rows, elapsed
 
@@ -302,6 +324,8 @@ def summarise(df):
                 mean_cpu_time=float(fits.cpu_time_per_group.mean()),
                 not_converged=int((~g.converged).sum()),
                 mean_flipped=float(g.flipped.mean()),
+                median_late_share=float(g.late_error_share.median()),
+                median_top3_share=float(g.top3_trajectory_error_share.median()),
                 n_at_optimum=int((ratio <= AT_OPTIMUM).sum()) if ratio.notna().all() else -1,
                 max_ratio=float(ratio.max()) if ratio.notna().all() else np.nan,
                 _order=order.get(config, len(order)),
@@ -362,8 +386,10 @@ def extra_table(summary, kind):
     lines = [
         f"| configuration | groups at the optimum (E1 <= {AT_OPTIMUM} x truth-started) "
         "| max E1 / truth-started E1 | LM runs stopped at max_iter "
-        "| mean fraction of samples with v.ns < 0 |",
-        "|---|---|---|---|---|",
+        "| mean fraction of samples with v.ns < 0 "
+        "| median share of the E_ns error in the last quarter of the steps "
+        "| median share on the 3 worst trajectories |",
+        "|---|---|---|---|---|---|---|",
     ]
     for _, r in summary[summary.kind == kind].iterrows():
         if r.n_at_optimum < 0:
@@ -373,7 +399,7 @@ def extra_table(summary, kind):
             optimum = f"{r.n_at_optimum}/{r.n_groups} ({share:.0f} %) | {r.max_ratio:.3g}"
         lines.append(
             f"| {r.config} | {optimum} | {r.not_converged}/{r.n_groups} "
-            f"| {r.mean_flipped:.2e} |"
+            f"| {r.mean_flipped:.2e} | {r.median_late_share:.2f} | {r.median_top3_share:.2f} |"
         )
     return "\n".join(lines)
 
