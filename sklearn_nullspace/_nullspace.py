@@ -139,40 +139,31 @@ def local_nullspace_targets(X, U, rank, n_neighbors=30):
     rank : int or sequence of int
         Assumed task-space dimension ``k`` (1 <= k < d); a sequence gives one
         estimate per rank from one neighbour search and one set of local fits.
-    n_neighbors : int or sequence of int, default=30
-        Neighbourhood size (the sample itself included); a sequence gives one
-        estimate per size from one neighbour search (of the largest).
+    n_neighbors : int, default=30
+        Neighbourhood size (the sample itself included).
 
     Returns
     -------
     ns_estimate : ndarray of shape (n_samples, d), or a list of them
-        A list when ``rank`` or ``n_neighbors`` is a sequence, ordered by
-        neighbourhood size first: ``[(size_0, rank_0), (size_0, rank_1), ...]``.
+        One per rank when ``rank`` is a sequence.
     """
-    single = isinstance(rank, numbers.Integral) and isinstance(n_neighbors, numbers.Integral)
     ranks = [rank] if isinstance(rank, numbers.Integral) else list(rank)
-    sizes = [n_neighbors] if isinstance(n_neighbors, numbers.Integral) else list(n_neighbors)
-    sizes = [min(k, len(X)) for k in sizes]
-    outs = [[np.empty_like(U) for _ in ranks] for _ in sizes]
-    usable = [k > X.shape[1] + 1 for k in sizes]
-    if any(usable):
-        nn = NearestNeighbors(n_neighbors=max(sizes)).fit(X)
-        block = max(1, _NEIGHBOUR_BLOCK // max(sizes))
+    n_neighbors = min(n_neighbors, len(X))
+    if n_neighbors <= X.shape[1] + 1:  # too few for an affine fit: nothing to remove
+        outs = [U.copy() for _ in ranks]
+    else:
+        outs = [np.empty_like(U) for _ in ranks]
+        nn = NearestNeighbors(n_neighbors=n_neighbors).fit(X)
+        block = max(1, _NEIGHBOUR_BLOCK // n_neighbors)
         for start in range(0, len(X), block):
             rows = slice(start, min(start + block, len(X)))
-            nearest = nn.kneighbors(X[rows], return_distance=False)  # sorted by distance
-            for out, k, ok in zip(outs, sizes, usable):
-                if ok:
-                    _remove_task_directions(X, U, rows, nearest[:, :k], ranks, out)
-    for out, ok in zip(outs, usable):
-        if not ok:  # too few neighbours for an affine fit: nothing to remove
-            out[:] = [U.copy() for _ in ranks]
-    flat = [estimate for out in outs for estimate in out]
-    return flat[0] if single else flat
+            idx = nn.kneighbors(X[rows], return_distance=False)
+            _remove_task_directions(X, U, rows, idx, ranks, outs)
+    return outs[0] if isinstance(rank, numbers.Integral) else outs
 
 
 def _remove_task_directions(X, U, rows, idx, ranks, outs):
-    """One block of :func:`local_nullspace_targets` for one neighbourhood size."""
+    """One block of rows of :func:`local_nullspace_targets` (neighbours ``idx``)."""
     offsets = X[idx] - X[rows, None, :]
     design = np.concatenate([np.ones(offsets.shape[:2] + (1,)), offsets], axis=2)
     design_t = design.transpose(0, 2, 1)
@@ -755,8 +746,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         at most ``_ESCAPE_ROUNDS`` rounds. In
         ``benchmarks/bench_step1_robustness.py`` this took the toy sinusoidal
         groups that had stalled 8-150x above the E1 reached from the truth
-        to within 1.3x of it; fits with no wrong-way sample (the planar arm)
-        never pay for it.
+        to within 1.3x of it; fits with no wrong-way sample never pay for it
+        (the planar arm with 36 RBFs has none).
         """
         results = list(results)
         parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
