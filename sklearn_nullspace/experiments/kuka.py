@@ -122,7 +122,7 @@ SIGMA2 = 0.25  # the paper's receptive-field variance
 ALPHA = 0.015  # policy gain: see the module docstring
 # Step-1 anchor weight per policy p, chosen by run_anchor_selection on the
 # development data set of that policy (module docstring).
-ANCHORS = {2.0: 0.001, 1.8: 0.001, 1.5: 0.001}
+ANCHORS = {2.0: 0.0001, 1.8: 0.001, 1.5: 0.001}
 STEP1_RBFS = 50
 
 # Towell, Howard & Vijayakumar, IROS 2010, Table VI (E_ns; mean ± s.d. over
