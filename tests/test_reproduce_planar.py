@@ -59,7 +59,7 @@ def test_planar_fig5_csv(planar_run):
     out, _ = planar_run
     df = pd.read_csv(out / "planar_fig5.csv")
     assert set(df.task_space) == {"xy", "theta"}
-    assert set(df.method) == {"true", "novel_36", "direct"}
+    assert set(df.method) == {"true", "novel_36", "novel_36_cv", "direct"}
     cols = ["final_q1_deg", "final_q2_deg", "final_q3_deg", "final_task_error",
             "rms_joint_diff_to_true_deg"]
     assert np.isfinite(df[cols].to_numpy()).all()
@@ -68,6 +68,7 @@ def test_planar_fig5_csv(planar_run):
     for _, sel in df.groupby("task_space"):
         rms = sel.set_index("method").rms_joint_diff_to_true_deg
         assert rms["novel_36"] < rms["direct"]
+        assert rms["novel_36_cv"] < rms["direct"]
 
 
 def test_cli_reproduce_planar_dispatches(monkeypatch, capsys, tmp_path):

@@ -29,7 +29,9 @@ and score the held-out points:
 Fig. 5 rolls out the policies of the first trial with
 :func:`sklearn_nullspace.control.rollout`: the seen task ``xy`` to (1.5, 1)
 and the unseen task ``theta`` to 45 degrees, from q = (90, 45, -20) degrees
-for 200 steps, under the true policy, ours and Direct.
+for 200 steps, under the true policy, ours and Direct. The figure draws the
+paper's settings with step 2's ridge chosen by held-out task spaces (no
+ground truth); the Fig. 5 table lists every variant.
 
 Run it with ``python -m sklearn_nullspace reproduce planar`` or
 ``examples/reproduce_planar.py``.
@@ -145,6 +147,8 @@ FIG5_TASKS = (
 FIG5_STEPS = 200
 FIG5_METHODS = {"true": ("True policy", "black"), "novel": ("Novel (ours)", "red"),
                 "direct": ("Direct", "blue")}
+# The two-step variant drawn as ours, the first one fitted.
+FIG5_OURS = ("novel_cv", "novel", "novel_36_cv", "novel_36")
 
 
 def make_learner(seed, step1_rbfs=N_RBF, policy_rbfs=N_RBF):
@@ -282,6 +286,7 @@ def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories
                    nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
         _unseen_metrics(row, policy, unseen)
         rows.append(row)
+        models[f"{variant}_cv"] = policy
     if return_models:
         return rows, models
     return rows
@@ -351,7 +356,9 @@ def run_fig5(models, *, n_steps=FIG5_STEPS):
     plant = PlanarArm()  # the default arm of make_planar_arm
     q0 = np.deg2rad(FIG5_START_DEG)
     runs, rows = {}, []
-    methods = ["true", "direct"] + [m for m in NOVEL_VARIANTS if m in models]
+    methods = ["true", "direct"] + [
+        m for v in NOVEL_VARIANTS for m in (v, f"{v}_cv") if m in models
+    ]
     for panels, space, target, label in FIG5_TASKS:
         for method in methods:
             run = rollout(models[method], plant, space, np.asarray(target), q0,
@@ -402,8 +409,11 @@ def plot_fig5(runs, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ours = next(m for m in ("novel", "novel_36") if any(k[1] == m for k in runs))
-    methods = {"true": FIG5_METHODS["true"], ours: FIG5_METHODS["novel"],
+    # Ours is the paper's settings with step 2's ridge chosen by held-out task
+    # spaces (no ground truth); the default-ridge policies are in the table.
+    ours = next(m for m in FIG5_OURS if any(k[1] == m for k in runs))
+    methods = {"true": FIG5_METHODS["true"],
+               ours: (METHOD_NAMES[ours], FIG5_METHODS["novel"][1]),
                "direct": FIG5_METHODS["direct"]}
     fig, axes = plt.subplots(2, 2, figsize=(11, 9), gridspec_kw={"width_ratios": [1, 1.3]})
     joint_styles = ("-", "--", ":")
