@@ -47,8 +47,12 @@ Choices the paper leaves open, and why:
   misleads step 2: ``v = P_S ns`` is still consistent with the true policy
   (``v_hat . pi = ||v||``), whereas a component outside the nullspace asks
   the policy to match ``u``'s task part. So the anchor best for the policy
-  (and the one the score picks) is smaller than the one best for E_ns alone,
-  and Table VI's theta_x cells pay for Table VII.
+  is smaller than the one best for E_ns alone (development sets: 0.003-0.01
+  against 0.03), and Table VI's theta_x cells pay for Table VII. The score
+  picks smaller weights still (1e-4 for p = 2, 0.001 for the others: the
+  weakest candidate for every policy, with true nUPE 1.2-1.45x the best in
+  the grid): it checks the policy only along the directions of ``v``, and a
+  shrunk ``v`` has fewer of them.
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
   does. Step 1 uses 50 RBFs per task space: there the paper's locally linear
   models need far more local models on these data than the paper's 30-60
@@ -481,8 +485,8 @@ def run(n_trials=20, *, n_jobs=2, out="benchmarks/results", master_seed=0,
 
 
 DEV_SEED = 0  # the development data set (not a trial seed)
-# Candidates per policy. p = 2 was run first, over weights down to 1e-4 where
-# the score falls again; the other two over 0.03 ... 0.001.
+# Candidates per policy: p = 2 down to 1e-4, the other two over 0.03 ... 0.001
+# (the grids of the first selection, kept so that the runs compare).
 SELECTION_ANCHORS = {2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001),
                      1.8: (0.03, 0.01, 0.003, 0.001),
                      1.5: (0.03, 0.01, 0.003, 0.001)}
