@@ -175,8 +175,9 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         nullspace component is small, step 1's error dominates its direction,
         and these samples would otherwise constrain the policy as strongly as
         any other with a wrong direction (module docstring). Toy limit cycle
-        with 1 % noise on x and u, 10 seeds: nUPE 0.55 with ``"uniform"``,
-        0.046 with ``"norm"`` (step 1's E_ns 2e-3 in both).
+        with 1 % noise on x and u (the Fig. 4 sweep of
+        ``benchmarks/results/toy_tables.md``, 10 trials): nUPE 0.62 with
+        ``"uniform"`` (the table at commit a00ce0b), 0.080 with ``"norm"``.
         ``"uniform"`` is the paper's eq. (5). Multiplies ``sample_weight``.
     random_state : int, RandomState instance or None, default=None
         Seeds the default basis's k-means.
