@@ -70,8 +70,9 @@ from sklearn_nullspace.metrics import nullspace_error, projection_error
 SUCCESS = 1e-3
 # A fit is at the optimum when its E1 is at most this factor above the E1 that
 # the same objective reaches from the truth (see `optimum_e1`). The fits we saw
-# stuck in another basin were 8-150x above it; nearby minima were within 1.32x
-# and had the truth-started fit's E_ns to within a factor of 2.5.
+# stuck in another basin are far above it (toolbox-like start: up to 1000x;
+# tests/test_nullspace.py's escape cases: 30x and 150x); the default's worst,
+# a nearby minimum, is 1.29x (benchmarks/results/step1_robustness.md).
 AT_OPTIMUM = 1.5
 MAX_ITER = 300
 RCOND = 1e-10  # as the estimator (_nullspace._RCOND)
@@ -246,9 +247,11 @@ def optimum_e1(data, basis, smoothing_levels):
         mask = data.groups == label
         X, U, ns = data.X[mask], data.U[mask], data.ns[mask]
         fitted = clone(basis).fit(X)
+        features = fitted.transform(X)
         for smoothing in smoothing_levels:
+            # A copy: the subproblem orthonormalises its features in place.
             sub = _Subproblem(
-                fitted.transform(X), U, None, 0.0, RCOND, smoothing,
+                features.copy(), U, None, 0.0, RCOND, smoothing,
                 lambda ortho: curvature_gram(fitted.transform, X, ortho),
             )
             res = sub.run(sub.least_squares(ns), MAX_ITER, 1e-10)

@@ -747,7 +747,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         (relative); the projection restart is repeated from an improved fit,
         at most ``_ESCAPE_ROUNDS`` rounds. In
         ``benchmarks/bench_step1_robustness.py`` this took the toy sinusoidal
-        groups that had stalled 8-150x above the E1 reached from the truth
+        groups that had stalled 30-150x above the E1 reached from the truth
         to within 1.3x of it; fits with no wrong-way sample never pay for it
         (the planar arm with 36 RBFs has none).
         """
