@@ -621,8 +621,11 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 def curvature(ortho, transform=basis.transform, Xg=Xg):
                     return curvature_gram(transform, Xg, ortho)
 
+                # Anchored fits never refine: skip the curvature penalty (finite
+                # differences of every feature; 15 % of step 1 on the KUKA arm).
+                smoothing = 0.0 if self._anchored() else self.smoothing
                 sub = _Subproblem(
-                    features, Ug, None, self.alpha, _RCOND, self.smoothing, curvature, owned
+                    features, Ug, None, self.alpha, _RCOND, smoothing, curvature, owned
                 )
                 problems.append((sub, targets, wide and wide.rows(slice(None))))
                 owners.append((label, 0))

@@ -34,7 +34,13 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
-from sklearn_nullspace._lm import CHUNK_SIZE, khatri_rao_rows, triangular_factor
+from sklearn_nullspace._lm import (
+    CHUNK_SIZE,
+    khatri_rao_gram,
+    khatri_rao_rhs,
+    khatri_rao_rows,
+    triangular_factor,
+)
 from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
 from sklearn_nullspace._validation import as_2d_targets, check_targets
 from sklearn_nullspace.metrics import inconsistency_error
@@ -88,29 +94,49 @@ def consistent_least_squares(features, V, weights=None, alpha="gcv", rcond=1e-12
 
 
 class _ConsistentFactor:
-    """SVD of the CCL design (see :func:`consistent_least_squares`), solvable for any alpha."""
+    """SVD of the CCL design (see :func:`consistent_least_squares`), solvable for any alpha.
 
-    def __init__(self, features, V, weights=None, rcond=1e-12, chunk_size=CHUNK_SIZE):
+    ``gram=True`` takes the eigendecomposition of the normal equations
+    instead of the TSQR factor: half the flops (a symmetric rank-k update
+    against a QR), for designs conditioned well enough that squaring the
+    condition number costs nothing, such as a local model's ``(x - c, 1)``.
+    Its singular values are cut at ``max(rcond, 1e-7)`` relative, the
+    accuracy of square roots of eigenvalues.
+    """
+
+    def __init__(self, features, V, weights=None, rcond=1e-12, chunk_size=CHUNK_SIZE,
+                 gram=False):
         n, self.d = V.shape
         norms = np.linalg.norm(V, axis=1)
         directions = V / np.where(norms > 0, norms, 1.0)[:, None]
-        sw = np.ones(n) if weights is None else np.sqrt(weights)
-        targets = norms * sw
-        feature_rows = (
-            features if callable(features) else (lambda start, stop: features[start:stop])
-        )
-        R, z = triangular_factor(
-            lambda start, stop: khatri_rao_rows(
-                directions[start:stop] * sw[start:stop, None], feature_rows(start, stop)
-            ),
-            targets,
-            chunk_size=chunk_size,
-        )
-        U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
+        w = np.ones(n) if weights is None else weights
+        self.total = float(w @ norms**2)
+        if gram:
+            # sum_n w_n kron(v_hat v_hat^T, f f^T) = V S^2 V^T, and U^T z = S^-1 V^T A^T t.
+            eig, vecs = np.linalg.eigh(khatri_rao_gram(directions, features, weights,
+                                                       chunk_size=chunk_size))
+            svals = np.sqrt(np.clip(eig, 0.0, None))
+            rhs = vecs.T @ khatri_rao_rhs(directions, features, norms, weights).ravel()
+            rcond = max(rcond, 1e-7)
+            Vt = vecs.T
+        else:
+            sw = np.sqrt(w)
+            feature_rows = (
+                features if callable(features) else (lambda start, stop: features[start:stop])
+            )
+            R, z = triangular_factor(
+                lambda start, stop: khatri_rao_rows(
+                    directions[start:stop] * sw[start:stop, None], feature_rows(start, stop)
+                ),
+                norms * sw,
+                chunk_size=chunk_size,
+            )
+            U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
+            rhs = None
         keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
-        self.svals, self.proj, self.Vt = svals[keep], (U_r.T @ z)[keep], Vt[keep]
-        self.m = R.shape[1] // self.d
-        self.total = float(targets @ targets)
+        self.svals, self.Vt = svals[keep], Vt[keep]
+        self.proj = rhs[keep] / self.svals if gram else (U_r.T @ z)[keep]
+        self.m = Vt.shape[1] // self.d
         # n = total weight, so a weight of 2 acts like a repeated row.
         self.n_eff = float(n if weights is None else np.sum(weights))
 
@@ -306,7 +332,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             for m, center in enumerate(centers):
                 keep = weights[:, m] > _MIN_WEIGHT
                 feats = with_bias(X[keep] - center)
-                factors.append(_ConsistentFactor(feats, V[keep], weights[keep, m]))
+                factors.append(_ConsistentFactor(feats, V[keep], weights[keep, m], gram=True))
             self.centers_ = centers
             path = []
             for k, alpha in enumerate(alphas):

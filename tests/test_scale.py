@@ -5,6 +5,7 @@ import tracemalloc
 import warnings
 
 import numpy as np
+import pytest
 
 from sklearn_nullspace import RBFFeatures, _basis
 from sklearn_nullspace._lm import Orthonormal, khatri_rao_gram
@@ -61,6 +62,23 @@ def test_ccl_features_by_blocks():
     )
     np.testing.assert_array_equal(coef_b, coef)
     assert alpha_b == alpha
+
+
+@pytest.mark.parametrize("alpha", [1e-6, "gcv"])
+def test_ccl_normal_equations_match_the_tsqr_factor(alpha):
+    # The local models' path (gram=True) must give the TSQR solution of a
+    # well-conditioned weighted design, GCV's choice included.
+    from sklearn_nullspace._policy import _ConsistentFactor
+
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1, 1, size=(700, 3))
+    F = np.column_stack([X, np.ones(len(X))])
+    V = rng.normal(size=(700, 3)) + X @ rng.normal(size=(3, 3))
+    w = np.exp(-np.sum(X**2, axis=1))
+    qr_coef, qr_alpha = _ConsistentFactor(F, V, w, chunk_size=128).solve(alpha)
+    gram_coef, gram_alpha = _ConsistentFactor(F, V, w, chunk_size=128, gram=True).solve(alpha)
+    np.testing.assert_allclose(gram_alpha, qr_alpha, rtol=1e-8)
+    np.testing.assert_allclose(gram_coef, qr_coef, rtol=1e-9, atol=1e-12)
 
 
 def test_curvature_gram_in_row_blocks_equals_one_block(monkeypatch):

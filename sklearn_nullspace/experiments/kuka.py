@@ -81,7 +81,7 @@ from sklearn_nullspace import (
     TwoStepNullspaceLearner,
 )
 from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
-from sklearn_nullspace.datasets import make_kuka_lwr
+from sklearn_nullspace.datasets import LWR_DEFAULT_POSTURE, make_kuka_lwr
 from sklearn_nullspace.experiments._common import (
     mean_sd,
     paper_cell,
@@ -104,11 +104,13 @@ __all__ = [
     "POLICIES",
     "TASK_SPACES",
     "LocalLinearDirect",
+    "direct_predictions",
     "evaluate_trial",
     "make_learner",
     "run",
     "run_anchor_selection",
     "run_anchor_sweep",
+    "run_protocol_check",
     "run_tables",
     "split_trajectories",
     "write_tables",
@@ -220,6 +222,23 @@ def split_trajectories(data, seed, test_size=0.1):
     return np.flatnonzero(~test), np.flatnonzero(test)
 
 
+def direct_predictions(X, U, groups, Xt, gt):
+    """The Direct baseline's predictions at the test states ``Xt`` (groups ``gt``).
+
+    One regression per task space for E_ns (as step 1 is per task space),
+    one on all the data for the policy (as step 2).
+
+    Returns
+    -------
+    ns_pred, pi_pred : ndarray of shape (len(Xt), 7)
+    """
+    ns_pred = np.zeros((len(Xt), U.shape[1]))
+    for space in np.unique(gt):
+        m, mt = groups == space, gt == space
+        ns_pred[mt] = LocalLinearDirect().fit(X[m], U[m]).predict(Xt[mt])
+    return ns_pred, LocalLinearDirect().fit(X, U).predict(Xt)
+
+
 def make_learner(seed, anchor=ANCHORS[2.0]):
     """The two-step learner of the KUKA experiment.
 
@@ -284,13 +303,7 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
 
     rows = []
     start = time.perf_counter()
-    # Direct: one regression per task space for E_ns (as step 1 is per task
-    # space), one on all data for the policy (as step 2).
-    ns_direct = np.zeros_like(ns_t)
-    for space in TASK_SPACES:
-        m, mt = groups == space, gt == space
-        ns_direct[mt] = LocalLinearDirect().fit(X[m], U[m]).predict(Xt[mt])
-    pi_direct = LocalLinearDirect().fit(X, U).predict(Xt)
+    ns_direct, pi_direct = direct_predictions(X, U, groups, Xt, gt)
     row = scores(dict(base, method="direct"), ns_direct, pi_direct)
     rows.append(dict(row, fit_seconds=time.perf_counter() - start))
 
@@ -666,8 +679,101 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
     return path
 
 
+# Postures for run_protocol_check: ours, the same arm shape with joints 1, 3, 5
+# and 7 at zero, a shallower bend, and the stretched (singular) zero posture.
+PROTOCOL_POSTURES = {
+    "ours (LWR_DEFAULT_POSTURE)": tuple(LWR_DEFAULT_POSTURE),
+    "odd joints 0, bent": (0.0, -0.8, 0.0, 1.6, 0.0, -0.8, 0.0),
+    "odd joints 0, shallow": (0.0, -0.3, 0.0, 0.6, 0.0, -0.3, 0.0),
+    "all joints 0 (stretched)": (0.0,) * 7,
+}
+PROTOCOL_GAINS = (ALPHA, 0.05)
+
+
+def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5), *,
+                       seed=DEV_SEED, n_trajectories=250, out="benchmarks/results", n_jobs=2):
+    """The Direct baseline's errors under other postures and policy gains.
+
+    The paper's Direct rows are a fingerprint of its protocol, which leaves
+    the default posture ``q0`` and the gain ``alpha`` open. This runs only the
+    Direct baseline (no part of our method) on development data for each
+    posture, gain and policy, and writes ``kuka_protocol.md``: Direct's mean
+    E_ns over the task spaces, nUPE, nCPE, and ``||mean pi||^2 / sum var pi``,
+    the ratio that decides how large nUPE's normalisation is against the
+    policy itself, beside the paper's Direct values.
+
+    Parameters
+    ----------
+    postures : dict of str to tuple, default=None
+        Named postures; None means ``PROTOCOL_POSTURES``.
+    gains : sequence of float, default=PROTOCOL_GAINS
+        Policy gains ``alpha``.
+    policies : sequence of float, default=(2.0, 1.5)
+        Exponents ``p``.
+    seed : int, default=DEV_SEED
+        Data seed.
+    n_trajectories : int, default=250
+        Trajectories per task space.
+    out : str, default="benchmarks/results"
+        Output directory.
+    n_jobs : int, default=2
+        joblib workers over the configurations.
+
+    Returns
+    -------
+    path : str
+    """
+    from joblib import Parallel, delayed
+
+    postures = PROTOCOL_POSTURES if postures is None else postures
+
+    def one(posture, alpha, p):
+        data = make_kuka_lwr(n_trajectories, p=p, alpha=alpha, posture=posture,
+                             random_state=seed)
+        train, test = split_trajectories(data, seed)
+        gt, pi = data.groups[test], data.pi[test]
+        ns_pred, pi_pred = direct_predictions(data.X[train], data.U[train],
+                                              data.groups[train], data.X[test], gt)
+        e_ns = np.mean([nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
+                        for s in TASK_SPACES])
+        ratio = float(np.sum(pi.mean(axis=0) ** 2) / np.sum(pi.var(axis=0)))
+        return (e_ns, unconstrained_policy_error(pi, pi_pred),
+                constrained_policy_error(pi, pi_pred, data.N[test]), ratio)
+
+    jobs = [(name, a, p) for name in postures for a in gains for p in policies]
+    start = time.perf_counter()
+    results = Parallel(n_jobs=n_jobs)(delayed(one)(postures[n], a, p) for n, a, p in jobs)
+    seconds = time.perf_counter() - start
+    lines = [
+        "# KUKA LWR: the Direct baseline under other postures and gains",
+        "",
+        "Produced by `python -m sklearn_nullspace.experiments.kuka protocol`: the Direct "
+        f"baseline alone (no part of our method) on make_kuka_lwr(p, alpha, posture, "
+        f"random_state={seed}), test points on 10 % of the trajectories, {seconds:.0f} s. "
+        "The reproduction uses the first posture and alpha = "
+        f"{ALPHA}. `mean^2/var` is `||mean pi||^2 / sum var pi` on the test points.",
+        "",
+        "| posture | alpha | p | Direct E_ns (mean of 4) | Direct nUPE | Direct nCPE | "
+        "mean^2/var of pi |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for (name, a, p), (e_ns, nupe, ncpe, ratio) in zip(jobs, results):
+        lines.append(f"| {name} | {a:g} | {p:g} | {e_ns:.3f} | {nupe:.3f} | {ncpe:.3f} | "
+                     f"{ratio:.2f} |")
+    for p in policies:
+        paper_ens = np.mean([PAPER_TABLE_VI[p][s]["direct"][0] for s in TASK_SPACES])
+        vii = PAPER_TABLE_VII[p]["direct"]
+        lines.append(f"| paper | | {p:g} | {paper_ens:.3f} | {vii['nUPE'][0]:.3f} | "
+                     f"{vii['nCPE'][0]:.3f} | |")
+    path = os.path.join(out, "kuka_protocol.md")
+    os.makedirs(out, exist_ok=True)
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return path
+
+
 def main(argv=None):
-    """Command line: ``python -m sklearn_nullspace.experiments.kuka [select|sweep]``.
+    """Command line: ``python -m sklearn_nullspace.experiments.kuka [select|sweep|protocol]``.
 
     ``--p P ...`` picks the policies of ``select``; ``--n-jobs`` and ``--out``
     as in the reproduction.
@@ -675,9 +781,12 @@ def main(argv=None):
     import argparse
 
     parser = argparse.ArgumentParser(description="KUKA development runs (not the tables)")
-    parser.add_argument("run", choices=["select", "sweep"], nargs="?", default="select",
+    parser.add_argument("run", choices=["select", "sweep", "protocol"], nargs="?",
+                        default="select",
                         help="select: the anchor by the score (kuka_anchor_selection_p*.md); "
-                             "sweep: step-1 E_ns against the anchor (kuka_anchor_sweep.md)")
+                             "sweep: step-1 E_ns against the anchor (kuka_anchor_sweep.md); "
+                             "protocol: the Direct baseline under other postures and gains "
+                             "(kuka_protocol.md)")
     parser.add_argument("--p", type=float, nargs="+", default=list(POLICIES),
                         help="policies to select the anchor for (select only)")
     parser.add_argument("--n-jobs", type=int, default=2)
@@ -685,6 +794,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.run == "select":
         return [run_anchor_selection(p=p, out=args.out, n_jobs=args.n_jobs) for p in args.p]
+    if args.run == "protocol":
+        return run_protocol_check(out=args.out, n_jobs=args.n_jobs)
     return run_anchor_sweep(out=args.out, n_jobs=args.n_jobs)
 
 
