@@ -100,8 +100,8 @@ class _ConsistentFactor:
     instead of the TSQR factor: half the flops (a symmetric rank-k update
     against a QR), for designs conditioned well enough that squaring the
     condition number costs nothing, such as a local model's ``(x - c, 1)``.
-    Its singular values are cut at ``max(rcond, 1e-7)`` relative, the
-    accuracy of square roots of eigenvalues.
+    Its singular values are cut at ``max(rcond, 1e-7)`` relative: below
+    about 1e-8, squaring leaves them to round-off.
     """
 
     def __init__(self, features, V, weights=None, rcond=1e-12, chunk_size=CHUNK_SIZE,
@@ -115,10 +115,10 @@ class _ConsistentFactor:
             # sum_n w_n kron(v_hat v_hat^T, f f^T) = V S^2 V^T, and U^T z = S^-1 V^T A^T t.
             eig, vecs = np.linalg.eigh(khatri_rao_gram(directions, features, weights,
                                                        chunk_size=chunk_size))
-            svals = np.sqrt(np.clip(eig, 0.0, None))
-            rhs = vecs.T @ khatri_rao_rhs(directions, features, norms, weights).ravel()
+            svals, Vt = np.sqrt(np.clip(eig, 0.0, None)), vecs.T
+            rhs = Vt @ khatri_rao_rhs(directions, features, norms, weights).ravel()
+            proj = rhs / np.where(svals > 0, svals, 1.0)
             rcond = max(rcond, 1e-7)
-            Vt = vecs.T
         else:
             sw = np.sqrt(w)
             feature_rows = (
@@ -132,10 +132,9 @@ class _ConsistentFactor:
                 chunk_size=chunk_size,
             )
             U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
-            rhs = None
+            proj = U_r.T @ z
         keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
-        self.svals, self.Vt = svals[keep], Vt[keep]
-        self.proj = rhs[keep] / self.svals if gram else (U_r.T @ z)[keep]
+        self.svals, self.proj, self.Vt = svals[keep], proj[keep], Vt[keep]
         self.m = Vt.shape[1] // self.d
         # n = total weight, so a weight of 2 acts like a repeated row.
         self.n_eff = float(n if weights is None else np.sum(weights))

@@ -27,6 +27,17 @@ Choices the paper leaves open, and why:
   measured on a development data set, ``random_state=0``, which is not one
   of the trial seeds). The baseline does not involve our method, so this
   calibrates the protocol, not our results.
+- **Posture.** ``q0 = LWR_DEFAULT_POSTURE`` (a bent, well-conditioned arm
+  with the flange in the target box). The paper's Direct rows cannot be
+  matched together by any posture and gain we tried
+  (:func:`run_protocol_check`, ``python -m sklearn_nullspace.experiments.kuka
+  protocol``, ``kuka_protocol.md``; Direct alone, development data).
+  Direct's nUPE falls with ``||mean pi||^2 / sum var pi``, the policy's
+  squared mean against the variance nUPE divides by, and comes near the
+  paper's 1.0 only at the stretched, singular zero posture (1.4 with
+  ``alpha = 0.05``), where Direct's E_ns is 2-3 instead of the paper's 0.4.
+  With our posture that ratio is 7-9 and Direct's nUPE 6-8, so Table VII's
+  nUPE is not comparable with the paper's; Direct's, beside ours, is.
 - **Step 1's anchor.** The nullspace here has 4 dimensions, and then E1 (the
   paper's objective) is zero not only at ``ns`` but at every ``P_S ns`` for
   ``S`` a subspace of the nullspace: minimised alone, E1 lets ``v`` shrink
