@@ -190,11 +190,18 @@ class LocalLinearDirect:
     def fit(self, X, U):
         """Fit the local models; returns ``self``."""
         self.centers_ = place_centers(X, self.sigma2)
-        weights = np.sqrt(receptive_weights(X, self.centers_, self.sigma2))
-        self.coefs_ = np.stack([
-            np.linalg.lstsq(with_bias(X - c) * w[:, None], U * w[:, None], rcond=None)[0]
-            for c, w in zip(self.centers_, weights.T)
-        ])
+        weights = receptive_weights(X, self.centers_, self.sigma2)
+        # All local models' weighted normal equations in (x, 1) at once, by
+        # two matmuls over the samples: a local fit in (x - c, 1) is the same
+        # line, its offset moved to c.
+        xb = with_bias(X)
+        n, p = xb.shape
+        gram = (weights.T @ (xb[:, :, None] * xb[:, None, :]).reshape(n, p * p)).reshape(-1, p, p)
+        rhs = (weights.T @ (xb[:, :, None] * U[:, None, :]).reshape(n, -1)).reshape(-1, p, U.shape[1])
+        coefs = np.linalg.pinv(gram, rcond=1e-12, hermitian=True) @ rhs
+        slopes = coefs[:, :-1]
+        offsets = coefs[:, -1:] + np.einsum("mi,mij->mj", self.centers_, slopes)[:, None, :]
+        self.coefs_ = np.concatenate([slopes, offsets], axis=1)
         return self
 
     def predict(self, X):
