@@ -92,15 +92,21 @@ def test_anchor_selection_writes_score_and_ground_truth(tmp_path):
     assert values.shape == (2, 6) and np.isfinite(values).all() and (values >= 0).all()
 
 
-def test_protocol_check_reports_direct_under_each_posture(tmp_path):
+def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):
     # Tiny data: one row per (posture, gain, policy) with finite, non-negative
     # errors; the zero posture makes pi's mean vanish against its variance.
     postures = {"ours": tuple(kuka.LWR_DEFAULT_POSTURE), "zero": (0.0,) * 7}
     path = kuka.run_protocol_check(postures, gains=(0.015,), policies=(2.0,),
-                                   n_trajectories=8, out=str(tmp_path), n_jobs=1)
+                                   oracle_policies=(2.0,), n_trajectories=8,
+                                   out=str(tmp_path), n_jobs=1)
     rows = [line.split("|")[1:-1] for line in open(path).read().splitlines()
             if line.startswith(("| ours", "| zero"))]
     values = {r[0].strip(): [float(v) for v in r[3:]] for r in rows}
     assert sorted(values) == ["ours", "zero"]
     assert all(len(v) == 4 and np.isfinite(v).all() and min(v) >= 0 for v in values.values())
     assert 4 * values["zero"][3] < values["ours"][3]  # mean^2 / var of pi
+    # Step 2 fed the true ns of a linear policy (p = 2): local linear models
+    # represent it exactly.
+    oracle = [line.split("|")[1:-1] for line in open(path).read().splitlines()
+              if line.startswith("| 2 |")]
+    assert len(oracle) == 1 and float(oracle[0][1]) < 1e-3 and float(oracle[0][2]) < 1e-3

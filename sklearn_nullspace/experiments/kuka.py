@@ -709,7 +709,8 @@ PROTOCOL_GAINS = (ALPHA, 0.05)
 
 
 def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5), *,
-                       seed=DEV_SEED, n_trajectories=250, out="benchmarks/results", n_jobs=2):
+                       oracle_policies=POLICIES, seed=DEV_SEED, n_trajectories=250,
+                       out="benchmarks/results", n_jobs=2):
     """The Direct baseline's errors under other postures and policy gains.
 
     The paper's Direct rows are a fingerprint of its protocol, which leaves
@@ -718,7 +719,9 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     posture, gain and policy, and writes ``kuka_protocol.md``: Direct's mean
     E_ns over the task spaces, nUPE, nCPE, and ``||mean pi||^2 / sum var pi``,
     the ratio that decides how large nUPE's normalisation is against the
-    policy itself, beside the paper's Direct values.
+    policy itself, beside the paper's Direct values. A second table gives
+    the policy error of the experiment's step 2 fed the true ``ns``: what is
+    left when step 1 is perfect.
 
     Parameters
     ----------
@@ -727,7 +730,9 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     gains : sequence of float, default=PROTOCOL_GAINS
         Policy gains ``alpha``.
     policies : sequence of float, default=(2.0, 1.5)
-        Exponents ``p``.
+        Exponents ``p`` of the Direct table.
+    oracle_policies : sequence of float, default=POLICIES
+        Exponents ``p`` of the step-2 table.
     seed : int, default=DEV_SEED
         Data seed.
     n_trajectories : int, default=250
@@ -758,12 +763,22 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         return (e_ns, unconstrained_policy_error(pi, pi_pred),
                 constrained_policy_error(pi, pi_pred, data.N[test]), ratio)
 
+    def oracle(p):
+        # The experiment's step 2 fed the true nullspace components.
+        data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
+        train, test = split_trajectories(data, seed)
+        pi_pred = make_learner(seed).policy.fit(data.X[train], data.ns[train]).predict(
+            data.X[test])
+        return (unconstrained_policy_error(data.pi[test], pi_pred),
+                constrained_policy_error(data.pi[test], pi_pred, data.N[test]))
+
     jobs = [(name, a, p) for name in postures for a in gains for p in policies]
     start = time.perf_counter()
     results = Parallel(n_jobs=n_jobs)(delayed(one)(postures[n], a, p) for n, a, p in jobs)
+    oracles = Parallel(n_jobs=n_jobs)(delayed(oracle)(p) for p in oracle_policies)
     seconds = time.perf_counter() - start
     lines = [
-        "# KUKA LWR: the Direct baseline under other postures and gains",
+        "# KUKA LWR: the Direct baseline under other postures and gains; step 2 on the true ns",
         "",
         "Produced by `python -m sklearn_nullspace.experiments.kuka protocol`: the Direct "
         f"baseline alone (no part of our method) on make_kuka_lwr(p, alpha, posture, "
@@ -783,6 +798,22 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         vii = PAPER_TABLE_VII[p]["direct"]
         lines.append(f"| paper | | {p:g} | {paper_ens:.3f} | {vii['nUPE'][0]:.3f} | "
                      f"{vii['nCPE'][0]:.3f} | |")
+    lines += [
+        "",
+        "## Step 2 fed the true nullspace components (diagnostic)",
+        "",
+        f"The experiment's step 2 (local linear models, sigma2 = {SIGMA2}) fitted on the "
+        f"training points' true `ns`, with the reproduction's posture and alpha = {ALPHA}: "
+        "the policy error left when step 1 is perfect. Ground truth is used here only to "
+        "diagnose; nothing is chosen with it.",
+        "",
+        "| p | nUPE | nCPE | paper's Novel nUPE | paper's Novel nCPE |",
+        "|---|---|---|---|---|",
+    ]
+    for p, (nupe, ncpe) in zip(oracle_policies, oracles):
+        vii = PAPER_TABLE_VII[p]["novel"]
+        lines.append(f"| {p:g} | {nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
+                     f"{vii['nCPE'][0]:.3f} |")
     path = os.path.join(out, "kuka_protocol.md")
     os.makedirs(out, exist_ok=True)
     with open(path, "w") as f:
