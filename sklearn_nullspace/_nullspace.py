@@ -450,9 +450,10 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         arm it picked 1e-4-0.001, whose true nUPE is 1.2-1.45x the best in
         the grid (``benchmarks/results/kuka_anchor_selection_p*.md``). The
         score leans towards weak anchors: it checks the policy only along
-        the directions of ``v``, and a shrunk ``v`` has fewer of them. Where the nullspace is 1-D (the
-        planar arm, the toy) E1 has no such zeros and the anchor only adds
-        bias: leave it at 0. ``smoothing`` is not applied to anchored fits.
+        the directions of ``v``, and a shrunk ``v`` has fewer of them. Where
+        the nullspace is 1-D (the planar arm, the toy) E1 has no such zeros
+        and the anchor only adds bias: leave it at 0. ``smoothing`` is not
+        applied to anchored fits.
     smoothing : float, default=3e-7
         Curvature penalty of the parametric model: ``smoothing`` times the
         squared norm of the actions times the summed squared second
@@ -621,8 +622,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 def curvature(ortho, transform=basis.transform, Xg=Xg):
                     return curvature_gram(transform, Xg, ortho)
 
-                # Anchored fits never refine: skip the curvature penalty (finite
-                # differences of every feature; 15 % of step 1 on the KUKA arm).
+                # Anchored fits never refine: skip the curvature penalty (its
+                # Gram takes finite differences of every feature at every state).
                 smoothing = 0.0 if self._anchored() else self.smoothing
                 sub = _Subproblem(
                     features, Ug, None, self.alpha, _RCOND, smoothing, curvature, owned

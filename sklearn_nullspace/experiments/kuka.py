@@ -91,7 +91,8 @@ from sklearn_nullspace import (
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
-from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
+from sklearn_nullspace._local import place_centers, receptive_weights, with_bias
+from sklearn_nullspace._nullspace import _LocalLinearComponent
 from sklearn_nullspace.datasets import LWR_DEFAULT_POSTURE, make_kuka_lwr
 from sklearn_nullspace.experiments._common import (
     mean_sd,
@@ -201,16 +202,13 @@ class LocalLinearDirect:
         coefs = np.linalg.pinv(gram, rcond=1e-12, hermitian=True) @ rhs
         slopes = coefs[:, :-1]
         offsets = coefs[:, -1:] + np.einsum("mi,mij->mj", self.centers_, slopes)[:, None, :]
-        self.coefs_ = np.concatenate([slopes, offsets], axis=1)
+        # (n_models, d, p), the layout of step 1's local-linear mixture.
+        self.coefs_ = np.concatenate([slopes, offsets], axis=1).transpose(0, 2, 1)
         return self
 
     def predict(self, X):
         """Blend of the local predictions at the states ``X``."""
-        mix = mixture_weights(X, self.centers_, self.sigma2)
-        out = np.zeros((len(X), self.coefs_.shape[2]))
-        for m, c in enumerate(self.centers_):
-            out += mix[:, m : m + 1] * (with_bias(X - c) @ self.coefs_[m])
-        return out
+        return _LocalLinearComponent(self.centers_, self.sigma2, self.coefs_).predict(X)
 
 
 def split_trajectories(data, seed, test_size=0.1):
