@@ -105,8 +105,17 @@ def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):
     assert sorted(values) == ["ours", "zero"]
     assert all(len(v) == 4 and np.isfinite(v).all() and min(v) >= 0 for v in values.values())
     assert 4 * values["zero"][3] < values["ours"][3]  # mean^2 / var of pi
-    # Step 2 fed the true ns of a linear policy (p = 2): local linear models
-    # represent it exactly.
-    oracle = [line.split("|")[1:-1] for line in open(path).read().splitlines()
-              if line.startswith("| 2 |")]
-    assert len(oracle) == 1 and float(oracle[0][1]) < 1e-3 and float(oracle[0][2]) < 1e-3
+    # Step 2's three inputs, p = 2: {name: (task share, norm, nUPE, nCPE)}.
+    inputs = {r[2].strip(): [float(v) for v in r[3:7]]
+              for r in (line.split("|")[1:-1] for line in open(path).read().splitlines()
+                        if line.startswith("| 2 |"))}
+    assert sorted(inputs) == ["N v", "step 1's v", "true ns"]
+    assert all(np.isfinite(v).all() and min(v) >= 0 for v in inputs.values())
+    # N v and ns have no task-space part; ns is its own reference norm.
+    assert inputs["N v"][0] < 1e-9 and inputs["true ns"][0] < 1e-9
+    assert inputs["true ns"][1] == 1.0
+    # Removing the task-space part can only shorten v.
+    assert inputs["N v"][1] <= inputs["step 1's v"][1]
+    # The true ns of a linear policy (p = 2): local linear models represent it
+    # exactly.
+    assert inputs["true ns"][2] < 1e-3 and inputs["true ns"][3] < 1e-3

@@ -59,7 +59,13 @@ Choices the paper leaves open, and why:
   (``v_hat . pi = ||v||``), whereas a component outside the nullspace asks
   the policy to match ``u``'s task part. So the anchor best for the policy
   is smaller than the one best for E_ns alone (development sets: 0.003-0.01
-  against 0.03), and Table VI's theta_x cells pay for Table VII. The score
+  against 0.03), and Table VI's theta_x cells pay for Table VII. How much
+  the first kind costs (:func:`run_protocol_check`): fed ``N v``, the fit
+  with its task-space part removed by the true ``N``, the same step 2 gets
+  nCPE 0.003 instead of 0.135 at p = 2 on the development set, although that
+  part is 0.4 % of ``v``'s squared norm (1.4 % at p = 1.5: 0.131 instead of
+  0.488), while the shrinkage (``v`` has 60 % of ``ns``'s squared norm)
+  costs next to nothing. The score
   picks smaller weights still (1e-4 for p = 2, 0.001 for the others: the
   weakest candidate for every policy, with true nUPE 1.2-1.45x the best in
   the grid): it checks the policy only along the directions of ``v``, and a
@@ -718,8 +724,12 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     E_ns over the task spaces, nUPE, nCPE, and ``||mean pi||^2 / sum var pi``,
     the ratio that decides how large nUPE's normalisation is against the
     policy itself, beside the paper's Direct values. A second table gives
-    the policy error of the experiment's step 2 fed the true ``ns``: what is
-    left when step 1 is perfect.
+    the policy error of the experiment's step 2 fed three inputs: step 1's
+    fit ``v`` (the experiment's anchor), ``N v`` (that fit with its
+    task-space part removed by the true ``N``), and the true ``ns`` (what is
+    left when step 1 is perfect). Beside each input: the share of its
+    squared norm in the task space (the row space of ``A``) and its squared
+    norm against that of ``ns`` (below 1: shrunk).
 
     Parameters
     ----------
@@ -761,22 +771,39 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         return (e_ns, unconstrained_policy_error(pi, pi_pred),
                 constrained_policy_error(pi, pi_pred, data.N[test]), ratio)
 
-    def oracle(p):
-        # The experiment's step 2 fed the true nullspace components.
+    def step2_inputs(p):
+        # The experiment's step 2 fed step 1's fit, that fit without its
+        # task-space part (true N), and the true nullspace components.
         data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
         train, test = split_trajectories(data, seed)
-        pi_pred = make_learner(seed).policy.fit(data.X[train], data.ns[train]).predict(
-            data.X[test])
-        return (unconstrained_policy_error(data.pi[test], pi_pred),
-                constrained_policy_error(data.pi[test], pi_pred, data.N[test]))
+        X, groups, N = data.X[train], data.groups[train], data.N[train]
+        learner = make_learner(seed, ANCHORS[p])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            V = learner.nullspace.fit(X, data.U[train], groups=groups).predict(X, groups=groups)
+        inputs = {"step 1's v": V, "N v": np.einsum("nij,nj->ni", N, V),
+                  "true ns": data.ns[train]}
+        # How long pi's task-space part is against ns: what a tilt of v
+        # towards the task space picks up in v_hat . pi.
+        pi_task = data.pi[train] - data.ns[train]
+        lever = np.sqrt(np.sum(pi_task**2) / np.sum(data.ns[train] ** 2))
+        rows = []
+        for name, Y in inputs.items():
+            pi_pred = learner.policy.fit(X, Y).predict(data.X[test])
+            task = Y - np.einsum("nij,nj->ni", N, Y)
+            rows.append((name, lever, np.sum(task**2) / np.sum(Y**2),
+                         np.sum(Y**2) / np.sum(data.ns[train] ** 2),
+                         unconstrained_policy_error(data.pi[test], pi_pred),
+                         constrained_policy_error(data.pi[test], pi_pred, data.N[test])))
+        return rows
 
     jobs = [(name, a, p) for name in postures for a in gains for p in policies]
     start = time.perf_counter()
     results = Parallel(n_jobs=n_jobs)(delayed(one)(postures[n], a, p) for n, a, p in jobs)
-    oracles = Parallel(n_jobs=n_jobs)(delayed(oracle)(p) for p in oracle_policies)
+    oracles = Parallel(n_jobs=n_jobs)(delayed(step2_inputs)(p) for p in oracle_policies)
     seconds = time.perf_counter() - start
     lines = [
-        "# KUKA LWR: the Direct baseline under other postures and gains; step 2 on the true ns",
+        "# KUKA LWR: the Direct baseline under other postures and gains; what step 2 is fed",
         "",
         "Produced by `python -m sklearn_nullspace.experiments.kuka protocol`: the Direct "
         f"baseline alone (no part of our method) on make_kuka_lwr(p, alpha, posture, "
@@ -798,20 +825,28 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
                      f"{vii['nCPE'][0]:.3f} | |")
     lines += [
         "",
-        "## Step 2 fed the true nullspace components (diagnostic)",
+        "## Where step 2's error comes from: step 2 fed three inputs (diagnostic)",
         "",
         f"The experiment's step 2 (local linear models, sigma2 = {SIGMA2}) fitted on the "
-        f"training points' true `ns`, with the reproduction's posture and alpha = {ALPHA}: "
-        "the policy error left when step 1 is perfect. Ground truth is used here only to "
-        "diagnose; nothing is chosen with it.",
+        "training points' step-1 fit `v` (the experiment's learner and anchor), on `N v` "
+        "(that fit with its task-space part removed by the true `N`), and on the true `ns`; "
+        f"the reproduction's posture and alpha = {ALPHA}. `task share` is "
+        "`sum ||(I - N) y||^2 / sum ||y||^2` of the input `y`, `norm` is "
+        "`sum ||y||^2 / sum ||ns||^2` (below 1: shrunk), and `pi task / ns` is "
+        "`sqrt(sum ||(I - N) pi||^2 / sum ||ns||^2)`, how long the part of `pi` that a tilt "
+        "of `v` towards the task space picks up is against `ns`. Ground truth is used here "
+        "only to diagnose; nothing is chosen with it.",
         "",
-        "| p | nUPE | nCPE | paper's Novel nUPE | paper's Novel nCPE |",
-        "|---|---|---|---|---|",
+        "| p | pi task / ns | step-2 input | task share | norm | nUPE | nCPE | "
+        "paper's Novel nUPE | paper's Novel nCPE |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for p, (nupe, ncpe) in zip(oracle_policies, oracles):
+    for p, rows in zip(oracle_policies, oracles):
         vii = PAPER_TABLE_VII[p]["novel"]
-        lines.append(f"| {p:g} | {nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
-                     f"{vii['nCPE'][0]:.3f} |")
+        for name, lever, share, norm, nupe, ncpe in rows:
+            lines.append(f"| {p:g} | {lever:.2f} | {name} | {share:.4f} | {norm:.3f} | "
+                         f"{nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
+                         f"{vii['nCPE'][0]:.3f} |")
     path = os.path.join(out, "kuka_protocol.md")
     os.makedirs(out, exist_ok=True)
     with open(path, "w") as f:
