@@ -522,9 +522,11 @@ def run(n_trials=20, *, n_jobs=2, out="benchmarks/results", master_seed=0,
 DEV_SEED = 0  # the development data set (not a trial seed)
 # Candidates per policy: p = 2 down to 1e-4, the other two over 0.03 ... 0.001
 # (the grids of the first selection, kept so that the runs compare).
-SELECTION_ANCHORS = {2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001),
-                     1.8: (0.03, 0.01, 0.003, 0.001),
-                     1.5: (0.03, 0.01, 0.003, 0.001)}
+# Each grid reaches a factor 3-10 below its pick, so that the pick is the
+# score's maximum, not the grid's edge.
+SELECTION_ANCHORS = {2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001, 3e-5),
+                     1.8: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001),
+                     1.5: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001)}
 
 
 def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
