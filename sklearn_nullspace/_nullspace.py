@@ -444,13 +444,12 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         nullspace again. Only the first error misleads step 2 (a shrunk
         ``v = P_S ns`` is still consistent with the true policy), so the
         weight best for the policy is smaller than the one best for E_ns
-        (KUKA LWR development sets: 0.003-0.01 against 0.03). Choose it with
+        (KUKA LWR development sets: 1e-4-0.003 against 0.03). Choose it with
         ``GridSearchCV`` and the two-step learner's score over task-space
         folds (no rule from step 1 alone that we tried does); on the KUKA
-        arm it picked 1e-4-0.001, whose true nUPE is 1.2-1.45x the best in
-        the grid (``benchmarks/results/kuka_anchor_selection_p*.md``). The
-        score leans towards weak anchors: it checks the policy only along
-        the directions of ``v``, and a shrunk ``v`` has fewer of them. Where
+        arm it picked 1e-4-0.001, the score's maximum inside grids reaching
+        3-10x below, whose true nUPE is 1.2-2x the best in the grid
+        (``benchmarks/results/kuka_anchor_selection_p*.md``). Where
         the nullspace is 1-D (the planar arm, the toy) E1 has no such zeros
         and the anchor only adds bias: leave it at 0. ``smoothing`` is not
         applied to anchored fits.

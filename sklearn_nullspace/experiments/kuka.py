@@ -58,18 +58,16 @@ Choices the paper leaves open, and why:
   misleads step 2: ``v = P_S ns`` is still consistent with the true policy
   (``v_hat . pi = ||v||``), whereas a component outside the nullspace asks
   the policy to match ``u``'s task part. So the anchor best for the policy
-  is smaller than the one best for E_ns alone (development sets: 0.003-0.01
-  against 0.03), and Table VI's theta_x cells pay for Table VII. How much
+  is smaller than the one best for E_ns alone (development sets: 1e-4-0.003
+  by nUPE against 0.03), and Table VI's theta_x cells pay for Table VII. How much
   the first kind costs (:func:`run_protocol_check`): fed ``N v``, the fit
   with its task-space part removed by the true ``N``, the same step 2 gets
   nCPE 0.003 instead of 0.135 at p = 2 on the development set, although that
   part is 0.4 % of ``v``'s squared norm (1.4 % at p = 1.5: 0.131 instead of
   0.488), while the shrinkage (``v`` has 60 % of ``ns``'s squared norm)
-  costs next to nothing. The score
-  picks smaller weights still (1e-4 for p = 2, 0.001 for the others: the
-  weakest candidate for every policy, with true nUPE 1.2-1.45x the best in
-  the grid): it checks the policy only along the directions of ``v``, and a
-  shrunk ``v`` has fewer of them.
+  costs next to nothing. The score picks 1e-4 for p = 2 and 0.001 for the
+  others, its maximum inside grids that reach 3-10x below the pick (true
+  nUPE 1.19x, 1.18x and 1.97x the best in the grid for p = 2, 1.8, 1.5).
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
   does. Step 1 uses 50 RBFs per task space: there the paper's locally linear
   models need far more local models on these data than the paper's 30-60
