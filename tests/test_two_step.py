@@ -192,3 +192,27 @@ def test_norm_weighting_keeps_exact_data_exact():
     for w in ("uniform", "norm"):
         est = ConstraintConsistentPolicy(LinearFeatures(), weighting=w, alpha=0.0).fit(X, ns)
         np.testing.assert_allclose(est.predict(X), pi, atol=1e-10)
+
+
+def test_step2_is_exact_on_shrunk_components_but_not_on_tilted_ones():
+    # 4-D actions, three task spaces with 2-D nullspaces. A shrunk component
+    # v = P_l ns (l any unit vector of the nullspace, different per sample)
+    # is still consistent with the policy (v_hat . pi = ||v||), so step 2
+    # recovers it exactly; tilting v by 3 degrees into the task space, as
+    # step 1's anchor does on the KUKA arm (kuka_protocol.md), is not.
+    rng = np.random.default_rng(0)
+    n, d = 600, 4
+    X = rng.uniform(-1, 1, (n, d))
+    pi = X @ rng.standard_normal((d, d)).T + rng.standard_normal(d)
+    A = rng.standard_normal((3, 2, d))[rng.integers(0, 3, n)]  # (n, 2, d)
+    task = np.linalg.qr(A.transpose(0, 2, 1))[0]  # orthonormal row-space bases
+    N = np.eye(d) - task @ task.transpose(0, 2, 1)
+    line = np.einsum("nij,nj->ni", N, rng.standard_normal((n, d)))
+    line /= np.linalg.norm(line, axis=1)[:, None]
+    shrunk = line * np.einsum("ni,ni->n", line, pi)[:, None]
+    tilt = task[:, :, 0] * np.linalg.norm(shrunk, axis=1)[:, None] * np.tan(np.radians(3))
+    policy = ConstraintConsistentPolicy(LinearFeatures(), alpha=0.0)
+    exact = unconstrained_policy_error(pi, policy.fit(X, shrunk).predict(X))
+    tilted = unconstrained_policy_error(pi, policy.fit(X, shrunk + tilt).predict(X))
+    assert exact < 1e-16
+    assert tilted > 1e-4
