@@ -1,8 +1,11 @@
 """The two-step method (paper Algorithm 1) as one estimator."""
 
+import numbers
+
 import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
-from sklearn.utils._param_validation import HasMethods
+from sklearn.utils import check_random_state
+from sklearn.utils._param_validation import HasMethods, Interval
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
@@ -37,11 +40,28 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         this measures what the ridge is for -- the parts of the policy hidden
         by every seen constraint, which an unseen constraint reveals. Needs
         two or more task spaces.
+    n_nullspace_fits : int, default=1
+        Number of step-1 fits, each with its own ``random_state`` (and so its
+        own basis, e.g. its k-means centres), whose outputs all go to step 2
+        as separate samples. The first fit uses ``nullspace`` as given; the
+        others draw their seeds from its ``random_state``. Where the nullspace
+        has more than one dimension, each fit's small error out of the
+        nullspace is partly its own, and it is that error that misleads step
+        2 (``benchmarks/results/kuka_protocol.md``); stacking the fits
+        averages it down. On the KUKA arm's development sets, 3 fits gave a
+        lower nCPE than each of the three alone for every policy (p = 2:
+        0.076 against 0.119-0.135, nUPE 0.77 against 1.00-1.20;
+        ``benchmarks/results/kuka_ensemble.md``, from ``python -m
+        sklearn_nullspace.experiments.kuka ensemble``), at 3x the step-1
+        cost. With one fit it is the paper's method.
 
     Attributes
     ----------
     nullspace_ : NullspaceComponentRegressor
-        Fitted step-1 estimator.
+        Fitted step-1 estimator (the first of ``nullspace_fits_``); used by
+        :meth:`predict_nullspace`, :meth:`decompose` and :meth:`score`.
+    nullspace_fits_ : list of NullspaceComponentRegressor
+        All ``n_nullspace_fits`` fitted step-1 estimators.
     policy_ : ConstraintConsistentPolicy
         Fitted step-2 estimator.
     policy_alpha_errors_ : ndarray of shape (n_alphas,)
@@ -89,12 +109,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         "nullspace": [HasMethods(["fit", "predict"]), None],
         "policy": [HasMethods(["fit", "predict"]), None],
         "policy_alphas": ["array-like", None],
+        "n_nullspace_fits": [Interval(numbers.Integral, 1, None, closed="left")],
     }
 
-    def __init__(self, nullspace=None, policy=None, *, policy_alphas=None):
+    def __init__(self, nullspace=None, policy=None, *, policy_alphas=None, n_nullspace_fits=1):
         self.nullspace = nullspace
         self.policy = policy
         self.policy_alphas = policy_alphas
+        self.n_nullspace_fits = n_nullspace_fits
 
     def _make_nullspace(self):
         return clone(self.nullspace) if self.nullspace is not None else NullspaceComponentRegressor()
@@ -119,18 +141,37 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         self._validate_params()
         X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
         groups = check_groups(groups, len(X))
-        self.nullspace_ = self._make_nullspace().fit(X, Y, groups=groups)
+        self.nullspace_fits_ = [
+            step1.fit(X, Y, groups=groups) for step1 in self._nullspace_estimators()
+        ]
+        self.nullspace_ = self.nullspace_fits_[0]
         self.groups_ = self.nullspace_.groups_
-        V = self.nullspace_.predict(X, groups=groups)
+        # Every fit's components are samples of step 2 in their own right.
+        V = np.concatenate([f.predict(X, groups=groups) for f in self.nullspace_fits_])
+        k = len(self.nullspace_fits_)
+        X_all, groups_all = np.concatenate([X] * k), np.concatenate([groups] * k)
         policy = clone(self.policy) if self.policy is not None else ConstraintConsistentPolicy()
         if self.policy_alphas is not None:
-            U = np.asarray(Y, dtype=np.float64).reshape(V.shape)
+            U = np.concatenate([np.asarray(Y, dtype=np.float64)] * k).reshape(V.shape)
             alpha, self.policy_alpha_errors_ = select_policy_alpha(
-                policy, X, U, V, groups, self.policy_alphas
+                policy, X_all, U, V, groups_all, self.policy_alphas
             )
             policy.set_params(alpha=alpha)
-        self.policy_ = policy.fit(X, V)
+        self.policy_ = policy.fit(X_all, V)
         return self
+
+    def _nullspace_estimators(self):
+        first = self._make_nullspace()
+        if self.n_nullspace_fits == 1:
+            return [first]
+        if "random_state" not in first.get_params():
+            raise ValueError(
+                "n_nullspace_fits > 1 needs a step-1 estimator with a random_state "
+                f"parameter (to vary its basis); {type(first).__name__} has none."
+            )
+        rng = check_random_state(first.get_params()["random_state"])
+        seeds = rng.randint(np.iinfo(np.int32).max, size=self.n_nullspace_fits - 1)
+        return [first] + [clone(first).set_params(random_state=int(s)) for s in seeds]
 
     def predict(self, X):
         """Predict the learnt policy ``pi(x)`` (unconstrained).

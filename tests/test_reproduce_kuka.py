@@ -119,3 +119,13 @@ def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):
     # The true ns of a linear policy (p = 2): local linear models represent it
     # exactly.
     assert inputs["true ns"][2] < 1e-3 and inputs["true ns"][3] < 1e-3
+
+
+def test_ensemble_check_reports_each_fit_and_the_stack(tmp_path):
+    path = kuka.run_ensemble_check((2.0,), n_fits=2, n_trajectories=8, out=str(tmp_path), n_jobs=1)
+    rows = [line.split("|")[1:-1] for line in open(path).read().splitlines()
+            if line.startswith("| 2 |")]
+    assert [r[1].split(" (")[0].strip() for r in rows] == ["fit 1 alone", "fit 2 alone",
+                                                          "all 2 stacked"]
+    values = np.array([[float(v) for v in r[2:4]] for r in rows])
+    assert np.isfinite(values).all() and values.min() >= 0

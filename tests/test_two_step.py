@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from sklearn.linear_model import Ridge
+from sklearn.neighbors import KNeighborsRegressor
 from sklearn.pipeline import make_pipeline
 
 from sklearn_nullspace import (
@@ -216,3 +217,35 @@ def test_step2_is_exact_on_shrunk_components_but_not_on_tilted_ones():
     tilted = unconstrained_policy_error(pi, policy.fit(X, shrunk + tilt).predict(X))
     assert exact < 1e-16
     assert tilted > 1e-4
+
+
+def test_several_nullspace_fits_feed_step2_together(attractor_demos):
+    X, U, groups = (attractor_demos[k] for k in ("X", "U", "groups"))
+    make = lambda k, seed=0: TwoStepNullspaceLearner(  # noqa: E731
+        NullspaceComponentRegressor(RBFFeatures(16), random_state=seed),
+        ConstraintConsistentPolicy(RBFFeatures(16, centers="grid")),
+        n_nullspace_fits=k,
+    ).fit(X, U, groups)
+    one, three = make(1), make(3)
+    assert one.nullspace_fits_ == [one.nullspace_]
+    assert three.nullspace_fits_[0] is three.nullspace_
+    # The first fit is the one-fit learner's; the others have their own seeds
+    # and so their own k-means centres.
+    np.testing.assert_array_equal(three.nullspace_.predict(X, groups), one.nullspace_.predict(X, groups))
+    seeds = [f.random_state for f in three.nullspace_fits_]
+    assert seeds[0] == 0 and len(set(seeds)) == 3
+    centres = [f.models_[groups[0]].basis.centers_ for f in three.nullspace_fits_]
+    assert not np.allclose(centres[0], centres[1])
+    # Step 2 is the policy fitted on all fits' components stacked.
+    V = np.concatenate([f.predict(X, groups) for f in three.nullspace_fits_])
+    manual = ConstraintConsistentPolicy(RBFFeatures(16, centers="grid")).fit(np.concatenate([X] * 3), V)
+    np.testing.assert_allclose(three.predict(X), manual.predict(X), rtol=1e-10, atol=1e-12)
+    # Same random_state, same result.
+    np.testing.assert_array_equal(make(3).predict(X), three.predict(X))
+
+
+def test_several_nullspace_fits_need_a_random_state(attractor_demos):
+    X, U, groups = (attractor_demos[k] for k in ("X", "U", "groups"))
+    est = TwoStepNullspaceLearner(KNeighborsRegressor(), n_nullspace_fits=2)
+    with pytest.raises(ValueError, match="random_state"):
+        est.fit(X, U, groups)

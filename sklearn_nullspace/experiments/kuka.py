@@ -86,6 +86,7 @@ import time
 import warnings
 
 import numpy as np
+from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GroupShuffleSplit
 
@@ -126,6 +127,7 @@ __all__ = [
     "run",
     "run_anchor_selection",
     "run_anchor_sweep",
+    "run_ensemble_check",
     "run_protocol_check",
     "run_tables",
     "split_trajectories",
@@ -854,8 +856,83 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     return path
 
 
+def run_ensemble_check(policies=POLICIES, n_fits=3, *, seed=DEV_SEED, n_trajectories=250,
+                       out="benchmarks/results", n_jobs=2):
+    """Step 2 fed one step-1 fit against several (``n_nullspace_fits``).
+
+    On the development data of each policy, the experiment's learner with
+    ``n_nullspace_fits=n_fits``: each of its step-1 fits (own basis seed) is
+    given to step 2 alone, and then all of them together (the learner
+    itself). Writes ``kuka_ensemble.md`` with nUPE and nCPE on held-out
+    trajectories; ground truth only scores, it chooses nothing.
+
+    Parameters
+    ----------
+    policies : sequence of float, default=POLICIES
+        Exponents ``p``.
+    n_fits : int, default=3
+        Step-1 fits of the stacked learner.
+    seed : int, default=DEV_SEED
+        Data seed and the learner's seed.
+    n_trajectories : int, default=250
+        Trajectories per task space.
+    out : str, default="benchmarks/results"
+        Output directory.
+    n_jobs : int, default=2
+        Workers of step 1 (over task spaces).
+
+    Returns
+    -------
+    path : str
+    """
+    start = time.perf_counter()
+    lines = []
+    for p in policies:
+        data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
+        train, test = split_trajectories(data, seed)
+        X, U, groups = data.X[train], data.U[train], data.groups[train]
+        learner = make_learner(seed, ANCHORS[p]).set_params(n_nullspace_fits=n_fits,
+                                                            nullspace__n_jobs=n_jobs)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            learner.fit(X, U, groups)
+
+        def errors(pi_pred):
+            return (unconstrained_policy_error(data.pi[test], pi_pred),
+                    constrained_policy_error(data.pi[test], pi_pred, data.N[test]))
+
+        for k, step1 in enumerate(learner.nullspace_fits_):
+            single = clone(learner.policy).fit(X, step1.predict(X, groups=groups))
+            lines.append((p, f"fit {k + 1} alone (random_state={step1.random_state})",
+                          *errors(single.predict(data.X[test]))))
+        lines.append((p, f"all {n_fits} stacked (n_nullspace_fits={n_fits})",
+                      *errors(learner.predict(data.X[test]))))
+    seconds = time.perf_counter() - start
+    text = [
+        "# KUKA LWR: step 2 fed one step-1 fit against several stacked",
+        "",
+        "Produced by `python -m sklearn_nullspace.experiments.kuka ensemble`: development data "
+        f"make_kuka_lwr(p, alpha={ALPHA}, random_state={seed}), the experiment's learner "
+        f"(`make_learner`, anchor `ANCHORS[p]`) with `n_nullspace_fits={n_fits}`; errors on "
+        f"the held-out 10 % of the trajectories; {seconds:.0f} s. Each fit's step 1 differs "
+        "only in its random_state (its k-means centres).",
+        "",
+        "| p | step-2 input | nUPE | nCPE | paper's Novel nUPE | paper's Novel nCPE |",
+        "|---|---|---|---|---|---|",
+    ]
+    for p, name, nupe, ncpe in lines:
+        vii = PAPER_TABLE_VII[p]["novel"]
+        text.append(f"| {p:g} | {name} | {nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
+                    f"{vii['nCPE'][0]:.3f} |")
+    path = os.path.join(out, "kuka_ensemble.md")
+    os.makedirs(out, exist_ok=True)
+    with open(path, "w") as f:
+        f.write("\n".join(text) + "\n")
+    return path
+
+
 def main(argv=None):
-    """Command line: ``python -m sklearn_nullspace.experiments.kuka [select|sweep|protocol]``.
+    """Command line: ``python -m sklearn_nullspace.experiments.kuka [select|sweep|protocol|ensemble]``.
 
     ``--p P ...`` picks the policies of ``select``; ``--n-jobs`` and ``--out``
     as in the reproduction.
@@ -863,12 +940,13 @@ def main(argv=None):
     import argparse
 
     parser = argparse.ArgumentParser(description="KUKA development runs (not the tables)")
-    parser.add_argument("run", choices=["select", "sweep", "protocol"], nargs="?",
+    parser.add_argument("run", choices=["select", "sweep", "protocol", "ensemble"], nargs="?",
                         default="select",
                         help="select: the anchor by the score (kuka_anchor_selection_p*.md); "
                              "sweep: step-1 E_ns against the anchor (kuka_anchor_sweep.md); "
                              "protocol: the Direct baseline under other postures and gains "
-                             "(kuka_protocol.md)")
+                             "(kuka_protocol.md); ensemble: step 2 fed one step-1 fit "
+                             "against several (kuka_ensemble.md)")
     parser.add_argument("--p", type=float, nargs="+", default=list(POLICIES),
                         help="policies to select the anchor for (select only)")
     parser.add_argument("--n-jobs", type=int, default=2)
@@ -878,6 +956,8 @@ def main(argv=None):
         return [run_anchor_selection(p=p, out=args.out, n_jobs=args.n_jobs) for p in args.p]
     if args.run == "protocol":
         return run_protocol_check(out=args.out, n_jobs=args.n_jobs)
+    if args.run == "ensemble":
+        return run_ensemble_check(out=args.out, n_jobs=args.n_jobs)
     return run_anchor_sweep(out=args.out, n_jobs=args.n_jobs)
 
 
