@@ -112,7 +112,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         "n_nullspace_fits": [Interval(numbers.Integral, 1, None, closed="left")],
     }
 
-    def __init__(self, nullspace=None, policy=None, *, policy_alphas=None, n_nullspace_fits=1):
+    def __init__(
+        self, nullspace=None, policy=None, *, policy_alphas=None, n_nullspace_fits=1
+    ):
         self.nullspace = nullspace
         self.policy = policy
         self.policy_alphas = policy_alphas

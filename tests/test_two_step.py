@@ -231,14 +231,17 @@ def test_several_nullspace_fits_feed_step2_together(attractor_demos):
     assert three.nullspace_fits_[0] is three.nullspace_
     # The first fit is the one-fit learner's; the others have their own seeds
     # and so their own k-means centres.
-    np.testing.assert_array_equal(three.nullspace_.predict(X, groups), one.nullspace_.predict(X, groups))
+    np.testing.assert_array_equal(
+        three.nullspace_.predict(X, groups), one.nullspace_.predict(X, groups)
+    )
     seeds = [f.random_state for f in three.nullspace_fits_]
     assert seeds[0] == 0 and len(set(seeds)) == 3
     centres = [f.models_[groups[0]].basis.centers_ for f in three.nullspace_fits_]
     assert not np.allclose(centres[0], centres[1])
     # Step 2 is the policy fitted on all fits' components stacked.
     V = np.concatenate([f.predict(X, groups) for f in three.nullspace_fits_])
-    manual = ConstraintConsistentPolicy(RBFFeatures(16, centers="grid")).fit(np.concatenate([X] * 3), V)
+    manual = ConstraintConsistentPolicy(RBFFeatures(16, centers="grid"))
+    manual.fit(np.concatenate([X] * 3), V)
     np.testing.assert_allclose(three.predict(X), manual.predict(X), rtol=1e-10, atol=1e-12)
     # Same random_state, same result.
     np.testing.assert_array_equal(make(3).predict(X), three.predict(X))

@@ -59,15 +59,19 @@ Choices the paper leaves open, and why:
   (``v_hat . pi = ||v||``), whereas a component outside the nullspace asks
   the policy to match ``u``'s task part. So the anchor best for the policy
   is smaller than the one best for E_ns alone (development sets: 1e-4-0.003
-  by nUPE against 0.03), and Table VI's theta_x cells pay for Table VII. How much
-  the first kind costs (:func:`run_protocol_check`): fed ``N v``, the fit
-  with its task-space part removed by the true ``N``, the same step 2 gets
+  by nUPE against 0.03), and Table VI's theta_x cells pay for Table VII.
+  How much the first kind costs (:func:`run_protocol_check`): fed ``N v``, the
+  fit with its task-space part removed by the true ``N``, the same step 2 gets
   nCPE 0.003 instead of 0.135 at p = 2 on the development set, although that
   part is 0.4 % of ``v``'s squared norm (1.4 % at p = 1.5: 0.131 instead of
-  0.488), while the shrinkage (``v`` has 60 % of ``ns``'s squared norm)
-  costs next to nothing. The score picks 1e-4 for p = 2 and 0.001 for the
-  others, its maximum inside grids that reach 3-10x below the pick (true
-  nUPE 1.19x, 1.18x and 1.97x the best in the grid for p = 2, 1.8, 1.5).
+  0.488), while the shrinkage (``v`` has 60 % of ``ns``'s squared norm) costs
+  next to nothing. The score picks 1e-4 for p = 2 and 0.001 for the others,
+  its maximum inside grids that reach 3-10x below the pick (true nUPE 1.19x,
+  1.18x and 1.97x the best in the grid for p = 2, 1.8, 1.5). Part of ``v``'s
+  task-space part is each fit's own: step 2 fed three fits with different
+  seeds (``n_nullspace_fits=3``) gets a lower nCPE than each alone for every
+  policy (:func:`run_ensemble_check`); the tables use one fit, which keeps the
+  run within its time budget.
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
   does. Step 1 uses 50 RBFs per task space: there the paper's locally linear
   models need far more local models on these data than the paper's 30-60
@@ -520,10 +524,10 @@ def run(n_trials=20, *, n_jobs=2, out="benchmarks/results", master_seed=0,
 
 
 DEV_SEED = 0  # the development data set (not a trial seed)
-# Candidates per policy: p = 2 down to 1e-4, the other two over 0.03 ... 0.001
-# (the grids of the first selection, kept so that the runs compare).
-# Each grid reaches a factor 3-10 below its pick, so that the pick is the
-# score's maximum, not the grid's edge.
+# Candidates per policy, in half decades: the grids of the first selection
+# (p = 2 down to 1e-4, the others 0.03 ... 0.001), kept so that the runs
+# compare, and extended to reach a factor 3-10 below each pick, so that the
+# pick is the score's maximum, not the grid's edge.
 SELECTION_ANCHORS = {2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001, 3e-5),
                      1.8: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001),
                      1.5: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001)}
@@ -932,7 +936,10 @@ def run_ensemble_check(policies=POLICIES, n_fits=3, *, seed=DEV_SEED, n_trajecto
 
 
 def main(argv=None):
-    """Command line: ``python -m sklearn_nullspace.experiments.kuka [select|sweep|protocol|ensemble]``.
+    """Command line: ``python -m sklearn_nullspace.experiments.kuka RUN``.
+
+    ``RUN`` is ``select`` (the default), ``sweep``, ``protocol`` or
+    ``ensemble``.
 
     ``--p P ...`` picks the policies of ``select``; ``--n-jobs`` and ``--out``
     as in the reproduction.
