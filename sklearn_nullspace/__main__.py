@@ -144,6 +144,8 @@ def main(argv=None):
     p_rep.add_argument("--n-jobs", type=int, default=2, help="joblib workers over trials")
     p_rep.add_argument("--out", default="benchmarks/results", help="output directory")
     p_rep.add_argument("--seed", type=int, default=0, help="master seed")
+    p_rep.add_argument("--nullspace-fits", type=int, default=None,
+                       help="kuka: step-1 fits given to step 2 (default 1, the paper's)")
     p_fit = sub.add_parser("fit", help="learn the policy from a CSV of demonstrations")
     p_fit.add_argument("data", help="CSV file, one row per sample")
     p_fit.add_argument("--state", required=True, help="comma-separated state columns")
@@ -169,7 +171,8 @@ def main(argv=None):
         demo(seed=args.seed, n_jobs=args.n_jobs)
     elif args.command == "reproduce":
         return reproduce(args.experiment, n_trials=args.trials, n_jobs=args.n_jobs,
-                         out=args.out, master_seed=args.seed)
+                         out=args.out, master_seed=args.seed,
+                         nullspace_fits=args.nullspace_fits)
     return 0
 
 
@@ -228,7 +231,8 @@ def predict_csv(args):
     return 0
 
 
-def reproduce(experiment, *, n_trials=None, n_jobs=2, out="benchmarks/results", master_seed=0):
+def reproduce(experiment, *, n_trials=None, n_jobs=2, out="benchmarks/results", master_seed=0,
+              nullspace_fits=None):
     """Run one of :data:`sklearn_nullspace.experiments.EXPERIMENTS` and list its files.
 
     Parameters
@@ -244,6 +248,9 @@ def reproduce(experiment, *, n_trials=None, n_jobs=2, out="benchmarks/results", 
         Output directory.
     master_seed : int, default=0
         The one seed of the run.
+    nullspace_fits : int, default=None
+        KUKA only: step-1 fits given to step 2 (``n_nullspace_fits``);
+        ``None`` means one, as in the paper.
 
     Returns
     -------
@@ -254,6 +261,10 @@ def reproduce(experiment, *, n_trials=None, n_jobs=2, out="benchmarks/results", 
     from sklearn_nullspace.experiments import EXPERIMENTS
 
     kwargs = {} if n_trials is None else {"n_trials": n_trials}
+    if nullspace_fits is not None:
+        if experiment != "kuka":
+            raise ValueError("--nullspace-fits applies to the kuka experiment only.")
+        kwargs["n_nullspace_fits"] = nullspace_fits
     paths = EXPERIMENTS[experiment](n_jobs=n_jobs, out=out, master_seed=master_seed, **kwargs)
     wall = paths.pop("wall_seconds", None)
     for path in paths.values():

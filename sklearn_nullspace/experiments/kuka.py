@@ -265,7 +265,7 @@ def direct_predictions(X, U, groups, Xt, gt):
     return ns_pred, LocalLinearDirect().fit(X, U).predict(Xt)
 
 
-def make_learner(seed, anchor=ANCHORS[2.0]):
+def make_learner(seed, anchor=ANCHORS[2.0], n_nullspace_fits=1):
     """The two-step learner of the KUKA experiment.
 
     Parameters
@@ -274,6 +274,8 @@ def make_learner(seed, anchor=ANCHORS[2.0]):
         Seeds the estimators.
     anchor : float, default=ANCHORS[2.0]
         Step 1's anchor weight.
+    n_nullspace_fits : int, default=1
+        Step-1 fits given to step 2 (``TwoStepNullspaceLearner``).
 
     Returns
     -------
@@ -283,11 +285,12 @@ def make_learner(seed, anchor=ANCHORS[2.0]):
         NullspaceComponentRegressor(RBFFeatures(STEP1_RBFS), anchor=anchor, n_jobs=1,
                                     random_state=seed),
         ConstraintConsistentPolicy(model="local_linear", sigma2=SIGMA2),
+        n_nullspace_fits=n_nullspace_fits,
     )
 
 
 def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
-                   alpha=ALPHA):
+                   alpha=ALPHA, n_nullspace_fits=1):
     """One trial: draw the data, split by trajectory, fit every method, score.
 
     Parameters
@@ -302,6 +305,8 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
         Step 1's anchor weight; None means ``ANCHORS[p]``.
     alpha : float, default=ALPHA
         Policy gain of the data.
+    n_nullspace_fits : int, default=1
+        Step-1 fits of the learner given to step 2.
 
     Returns
     -------
@@ -337,10 +342,11 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
         # Recorded in the converged_* columns instead.
         warnings.simplefilter("ignore", ConvergenceWarning)
         start = time.perf_counter()
-        learner = make_learner(seed, anchor).fit(X, U, groups)
+        learner = make_learner(seed, anchor, n_nullspace_fits).fit(X, U, groups)
         seconds = time.perf_counter() - start
     step1 = learner.nullspace_
-    row = scores(dict(base, method="novel", anchor=anchor), learner.predict_nullspace(Xt, gt),
+    row = scores(dict(base, method="novel", anchor=anchor, n_nullspace_fits=n_nullspace_fits),
+                 learner.predict_nullspace(Xt, gt),
                  learner.predict(Xt))
     row.update(policy_alpha=float(np.mean(learner.policy_.alpha_)), fit_seconds=seconds)
     for g, it, ok in zip(step1.groups_, step1.n_iter_, step1.converged_):
@@ -421,6 +427,9 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     anchors = ", ".join(f"{r['anchor']:g} (p={r['p']:g})" for r in rows
                         if r["method"] == "novel" and r["trial"] == 0)
     gain = rows[0]["alpha_policy_gain"]
+    fits = max(r.get("n_nullspace_fits", 1) for r in rows)
+    stacked = (f", {fits} step-1 fits stacked for step 2 (`--nullspace-fits {fits}`; "
+               "E_ns is the first fit's)") if fits > 1 else ""
     lines = [
         "# 7-DOF KUKA LWR-III experiment (paper section IV-C): Tables VI and VII",
         "",
@@ -430,7 +439,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
         f"see `sklearn_nullspace/experiments/kuka.py`). Ours: step 1 {STEP1_RBFS} RBFs per "
         f"task space with anchor = {anchors} (chosen by the ground-truth-free score, "
         "`kuka_anchor_selection_p*.md`), step 2 the paper's local linear models "
-        f"(sigma2 = {SIGMA2}); mean ± s.d. and median. The paper's: mean ± s.d.",
+        f"(sigma2 = {SIGMA2}){stacked}; mean ± s.d. and median. The paper's: mean ± s.d.",
     ]
     if wall_seconds is not None:
         lines.append(f"\nWall time: {wall_seconds:.0f} s.")
