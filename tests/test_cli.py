@@ -2,6 +2,7 @@
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from sklearn_nullspace.__main__ import main
 from sklearn_nullspace.datasets import make_toy
@@ -36,3 +37,9 @@ def test_fit_names_missing_columns(tmp_path):
         assert "x2" in str(exc) and "'g'" in str(exc)
     else:
         raise AssertionError("missing columns were not reported")
+
+
+def test_nullspace_fits_is_for_the_kuka_experiment_only(tmp_path):
+    with pytest.raises(ValueError, match="kuka experiment only"):
+        main(["reproduce", "toy", "--trials", "1", "--nullspace-fits", "2",
+              "--out", str(tmp_path)])
