@@ -76,6 +76,14 @@ def write_csv(path, rows):
         writer.writerows(rows)
 
 
+def write_markdown(path, lines):
+    """Write ``lines`` as a text file, creating its folder; returns ``path``."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return path
+
+
 def mean_sd(values, fmt="{:.2e}"):
     """``"mean ± s.d."`` of finite values (s.d. with ddof=1, n=1 gives 0)."""
     v = np.asarray(values, dtype=float)

@@ -110,6 +110,7 @@ from sklearn_nullspace.experiments._common import (
     trial_seeds,
     uniform_rows,
     write_csv,
+    write_markdown,
 )
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
@@ -486,9 +487,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     fit = {m: np.mean([r["fit_seconds"] for r in rows if r["method"] == m]) for m in methods}
     lines += ["", "## Mean fit time per trial", ""]
     lines += [f"- {METHOD_NAMES[m]}: {fit[m]:.1f} s" for m in methods]
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
+    write_markdown(path, lines)
     return path
 
 
@@ -633,9 +632,7 @@ def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
             + " |")
     lines += ["", f"Chosen (highest score): anchor = {best:g}."]
     path = os.path.join(out, f"kuka_anchor_selection_p{p:g}.md")
-    os.makedirs(out, exist_ok=True)
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
+    write_markdown(path, lines)
     return best, path
 
 
@@ -710,10 +707,7 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
         lines.append("| paper (Novel) | " + " | ".join(
             f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES) + " | |")
     path = os.path.join(out, "kuka_anchor_sweep.md")
-    os.makedirs(out, exist_ok=True)
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    return path
+    return write_markdown(path, lines)
 
 
 # Postures for run_protocol_check: ours, the same arm shape with joints 1, 3, 5
@@ -863,10 +857,7 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
                          f"{nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
                          f"{vii['nCPE'][0]:.3f} |")
     path = os.path.join(out, "kuka_protocol.md")
-    os.makedirs(out, exist_ok=True)
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    return path
+    return write_markdown(path, lines)
 
 
 def run_ensemble_check(policies=POLICIES, n_fits=3, *, seed=DEV_SEED, n_trajectories=250,
@@ -938,10 +929,7 @@ def run_ensemble_check(policies=POLICIES, n_fits=3, *, seed=DEV_SEED, n_trajecto
         text.append(f"| {p:g} | {name} | {nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
                     f"{vii['nCPE'][0]:.3f} |")
     path = os.path.join(out, "kuka_ensemble.md")
-    os.makedirs(out, exist_ok=True)
-    with open(path, "w") as f:
-        f.write("\n".join(text) + "\n")
-    return path
+    return write_markdown(path, text)
 
 
 def main(argv=None):

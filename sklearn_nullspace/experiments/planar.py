@@ -64,6 +64,7 @@ from sklearn_nullspace.experiments._common import (
     trial_seeds,
     uniform_rows,
     write_csv,
+    write_markdown,
 )
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
@@ -739,8 +740,7 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
     if wall_seconds is not None:
         lines.append(f"- Wall time of the whole reproduction (tables + Fig. 5): "
                      f"{wall_seconds:.0f} s.")
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
+    write_markdown(path, lines)
     return path
 
 

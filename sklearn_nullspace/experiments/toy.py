@@ -55,6 +55,7 @@ from sklearn_nullspace.experiments._common import (
     run_parallel,
     trial_seeds,
     write_csv,
+    write_markdown,
 )
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
@@ -557,8 +558,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
     if wall_seconds is not None:
         lines.append(f"- Wall time of the whole reproduction (tables + Fig. 4): "
                      f"{wall_seconds:.0f} s.")
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
+    write_markdown(path, lines)
     return path
 
 
