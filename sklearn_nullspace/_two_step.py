@@ -151,10 +151,11 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         # Every fit's components are samples of step 2 in their own right.
         V = np.concatenate([f.predict(X, groups=groups) for f in self.nullspace_fits_])
         k = len(self.nullspace_fits_)
-        X_all, groups_all = np.concatenate([X] * k), np.concatenate([groups] * k)
+        stack = (lambda a: np.concatenate([a] * k)) if k > 1 else np.asarray
+        X_all, groups_all = stack(X), stack(groups)
         policy = clone(self.policy) if self.policy is not None else ConstraintConsistentPolicy()
         if self.policy_alphas is not None:
-            U = np.concatenate([np.asarray(Y, dtype=np.float64)] * k).reshape(V.shape)
+            U = stack(np.asarray(Y, dtype=np.float64)).reshape(V.shape)
             alpha, self.policy_alpha_errors_ = select_policy_alpha(
                 policy, X_all, U, V, groups_all, self.policy_alphas
             )
