@@ -129,3 +129,16 @@ def test_ensemble_check_reports_each_fit_and_the_stack(tmp_path):
                                                           "all 2 stacked"]
     values = np.array([[float(v) for v in r[2:4]] for r in rows])
     assert np.isfinite(values).all() and values.min() >= 0
+
+
+def test_compare_runs_uses_the_shared_seeds(tmp_path):
+    # A 2-trial run against a 1-trial run of the same master seed: one shared
+    # seed, the same data, so the two-step rows agree exactly.
+    kw = dict(policies=(2.0,), n_trajectories=8, progress=False, n_jobs=1)
+    a = kuka.run(n_trials=2, out=str(tmp_path / "a"), **kw)["trials_csv"]
+    b = kuka.run(n_trials=1, out=str(tmp_path / "b"), **kw)["trials_csv"]
+    path = kuka.compare_runs(a, b, out=str(tmp_path))
+    row = next(line.split("|")[1:-1] for line in open(path).read().splitlines()
+               if line.startswith("| 2 |"))
+    assert int(row[1]) == 1
+    assert row[2] == row[3] and row[4] == row[5]

@@ -131,6 +131,7 @@ __all__ = [
     "make_learner",
     "run",
     "run_anchor_selection",
+    "compare_runs",
     "run_anchor_sweep",
     "run_ensemble_check",
     "run_protocol_check",
@@ -932,11 +933,60 @@ def run_ensemble_check(policies=POLICIES, n_fits=3, *, seed=DEV_SEED, n_trajecto
     return write_markdown(path, text)
 
 
+def compare_runs(base="benchmarks/results/kuka_trials.csv",
+                 other="benchmarks/results/kuka_nullspace_fits3/kuka_trials.csv",
+                 out="benchmarks/results/kuka_nullspace_fits3"):
+    """Two reproduction runs side by side on the trial seeds they share.
+
+    Writes ``comparison.md`` into ``out``: per policy, mean ± s.d. of the
+    two-step learner's nUPE and nCPE in each run (e.g. one step-1 fit against
+    ``--nullspace-fits 3``), over the seeds both runs have, with Direct's
+    (the same data, so the same in both) and the paper's beside them.
+
+    Parameters
+    ----------
+    base, other : str
+        ``kuka_trials.csv`` files of the two runs.
+    out : str
+        Output directory.
+
+    Returns
+    -------
+    path : str
+    """
+    import pandas as pd
+
+    runs = {"base": pd.read_csv(base), "other": pd.read_csv(other)}
+    shared = np.intersect1d(runs["base"].seed, runs["other"].seed)
+    lines = [
+        "# KUKA LWR: two reproduction runs on their shared trial seeds",
+        "",
+        f"Produced by `python -m sklearn_nullspace.experiments.kuka compare`: `{base}` "
+        f"(base) against `{other}` (other) on the {len(shared)} trial seeds both have.",
+        "",
+        "| p | trials | nUPE base | nUPE other | nCPE base | nCPE other | nCPE Direct | "
+        "nCPE paper |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for p in sorted(runs["base"].p.unique(), reverse=True):
+        sel = {k: d[(d.p == p) & d.seed.isin(shared)] for k, d in runs.items()}
+        novel = {k: d[d.method == "novel"] for k, d in sel.items()}
+        direct = sel["base"][sel["base"].method == "direct"]
+        paper = PAPER_TABLE_VII[p]["novel"]["nCPE"]
+        lines.append(
+            f"| {p:g} | {len(novel['other'])} | {mean_sd(novel['base'].nUPE, '{:.3f}')} | "
+            f"{mean_sd(novel['other'].nUPE, '{:.3f}')} | "
+            f"{mean_sd(novel['base'].nCPE, '{:.3f}')} | "
+            f"{mean_sd(novel['other'].nCPE, '{:.3f}')} | {direct.nCPE.mean():.3f} | "
+            f"{paper_cell(paper, '{:.3f}')} |")
+    return write_markdown(os.path.join(out, "comparison.md"), lines)
+
+
 def main(argv=None):
     """Command line: ``python -m sklearn_nullspace.experiments.kuka RUN``.
 
-    ``RUN`` is ``select`` (the default), ``sweep``, ``protocol`` or
-    ``ensemble``.
+    ``RUN`` is ``select`` (the default), ``sweep``, ``protocol``, ``ensemble``
+    or ``compare`` (:func:`compare_runs` with its defaults).
 
     ``--p P ...`` picks the policies of ``select``; ``--n-jobs`` and ``--out``
     as in the reproduction.
@@ -944,13 +994,15 @@ def main(argv=None):
     import argparse
 
     parser = argparse.ArgumentParser(description="KUKA development runs (not the tables)")
-    parser.add_argument("run", choices=["select", "sweep", "protocol", "ensemble"], nargs="?",
+    parser.add_argument("run", choices=["select", "sweep", "protocol", "ensemble", "compare"],
+                        nargs="?",
                         default="select",
                         help="select: the anchor by the score (kuka_anchor_selection_p*.md); "
                              "sweep: step-1 E_ns against the anchor (kuka_anchor_sweep.md); "
                              "protocol: the Direct baseline under other postures and gains "
                              "(kuka_protocol.md); ensemble: step 2 fed one step-1 fit "
-                             "against several (kuka_ensemble.md)")
+                             "against several (kuka_ensemble.md); compare: the one-fit "
+                             "and 3-fit runs on shared seeds")
     parser.add_argument("--p", type=float, nargs="+", default=list(POLICIES),
                         help="policies to select the anchor for (select only)")
     parser.add_argument("--n-jobs", type=int, default=2)
@@ -962,6 +1014,8 @@ def main(argv=None):
         return run_protocol_check(out=args.out, n_jobs=args.n_jobs)
     if args.run == "ensemble":
         return run_ensemble_check(out=args.out, n_jobs=args.n_jobs)
+    if args.run == "compare":
+        return compare_runs()
     return run_anchor_sweep(out=args.out, n_jobs=args.n_jobs)
 
 
