@@ -11,9 +11,32 @@ The modules import matplotlib only inside their plotting functions, so the
 package does not need it.
 """
 
-from sklearn_nullspace.experiments import kuka, planar, toy
+import importlib
 
 __all__ = ["EXPERIMENTS", "kuka", "planar", "toy"]
 
+_MODULES = ("kuka", "planar", "toy")
+
+
+def _runner(name):
+    """The ``run`` of module ``name``, imported when first called."""
+
+    def run(**kwargs):
+        return importlib.import_module(f"{__name__}.{name}").run(**kwargs)
+
+    run.__name__ = run.__qualname__ = f"run_{name}"
+    run.__doc__ = f"Call :func:`sklearn_nullspace.experiments.{name}.run`."
+    return run
+
+
+def __getattr__(name):
+    # The modules are imported on first use, not here: ``python -m
+    # sklearn_nullspace.experiments.kuka`` would otherwise find the module
+    # already imported by this package and run a second copy (runpy warns).
+    if name in _MODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 #: Name -> ``run`` function of each reproducible experiment.
-EXPERIMENTS = {"toy": toy.run, "planar": planar.run, "kuka": kuka.run}
+EXPERIMENTS = {name: _runner(name) for name in ("toy", "planar", "kuka")}
