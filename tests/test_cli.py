@@ -43,3 +43,19 @@ def test_nullspace_fits_is_for_the_kuka_experiment_only(tmp_path):
     with pytest.raises(ValueError, match="kuka experiment only"):
         main(["reproduce", "toy", "--trials", "1", "--nullspace-fits", "2",
               "--out", str(tmp_path)])
+
+
+def test_experiment_modules_run_as_scripts_without_a_second_copy():
+    # The experiments package imports its plant modules lazily; an eager
+    # import made ``python -m sklearn_nullspace.experiments.kuka`` execute a
+    # second copy of the module, which runpy reports as a RuntimeWarning.
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning", "-m",
+         "sklearn_nullspace.experiments.kuka", "--help"],
+        capture_output=True, text=True, check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "usage" in result.stdout
