@@ -1,5 +1,8 @@
 """The command line: fit on a CSV, predict from the saved model."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -49,9 +52,6 @@ def test_experiment_modules_run_as_scripts_without_a_second_copy():
     # The experiments package imports its plant modules lazily; an eager
     # import made ``python -m sklearn_nullspace.experiments.kuka`` execute a
     # second copy of the module, which runpy reports as a RuntimeWarning.
-    import subprocess
-    import sys
-
     result = subprocess.run(
         [sys.executable, "-W", "error::RuntimeWarning", "-m",
          "sklearn_nullspace.experiments.kuka", "--help"],
