@@ -1,12 +1,16 @@
 """Smoke tests of the KUKA LWR reproduction and its command line."""
 
+import warnings
+
 import numpy as np
 import pandas as pd
 import pytest
+from sklearn.exceptions import ConvergenceWarning
 
 from sklearn_nullspace import __main__ as cli
 from sklearn_nullspace.datasets import make_kuka_lwr
 from sklearn_nullspace.experiments import EXPERIMENTS, kuka
+from sklearn_nullspace.metrics import constrained_policy_error, unconstrained_policy_error
 
 
 @pytest.fixture(scope="module")
@@ -121,14 +125,25 @@ def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):
     assert inputs["true ns"][2] < 1e-3 and inputs["true ns"][3] < 1e-3
 
 
-def test_ensemble_check_reports_each_fit_and_the_stack(tmp_path):
-    path = kuka.run_ensemble_check((2.0,), n_fits=2, n_trajectories=8, out=str(tmp_path), n_jobs=1)
+def test_ensemble_check_reports_each_fit_and_the_stacks(tmp_path):
+    path = kuka.run_ensemble_check((2.0,), n_fits=3, n_trajectories=8, out=str(tmp_path), n_jobs=1)
     rows = [line.split("|")[1:-1] for line in open(path).read().splitlines()
             if line.startswith("| 2 |")]
-    assert [r[1].split(" (")[0].strip() for r in rows] == ["fit 1 alone", "fit 2 alone",
-                                                          "all 2 stacked"]
+    assert [r[1].split(" (")[0].strip() for r in rows] == [
+        "fit 1 alone", "fit 2 alone", "fit 3 alone", "fits 1-2 stacked", "fits 1-3 stacked"]
     values = np.array([[float(v) for v in r[2:4]] for r in rows])
     assert np.isfinite(values).all() and values.min() >= 0
+    # "fits 1-2 stacked" is what the learner with n_nullspace_fits=2 gives.
+    data = make_kuka_lwr(8, p=2.0, alpha=kuka.ALPHA, random_state=kuka.DEV_SEED)
+    train, test = kuka.split_trajectories(data, kuka.DEV_SEED)
+    learner = kuka.make_learner(kuka.DEV_SEED, kuka.ANCHORS[2.0], n_nullspace_fits=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        learner.fit(data.X[train], data.U[train], data.groups[train])
+    pi = learner.predict(data.X[test])
+    expected = [f"{unconstrained_policy_error(data.pi[test], pi):.3f}",
+                f"{constrained_policy_error(data.pi[test], pi, data.N[test]):.3f}"]
+    assert [v.strip() for v in rows[3][2:4]] == expected
 
 
 def test_compare_runs_uses_the_shared_seeds(tmp_path):

@@ -68,10 +68,12 @@ Choices the paper leaves open, and why:
   next to nothing. The score picks 1e-4 for p = 2 and 0.001 for the others,
   its maximum inside grids that reach 3-10x below the pick (true nUPE 1.19x,
   1.18x and 1.97x the best in the grid for p = 2, 1.8, 1.5). Part of ``v``'s
-  task-space part is each fit's own: step 2 fed three fits with different
-  seeds (``n_nullspace_fits=3``) gets a lower nCPE than each alone for every
-  policy (:func:`run_ensemble_check`); the tables use one fit, which keeps the
-  run within its time budget.
+  task-space part is each fit's own: single fits of the same data differ by
+  up to 2.3x in nCPE, and step 2 fed three fits with different seeds
+  (``n_nullspace_fits=3``) lands at the good end of that range for every
+  policy, while six add little (:func:`run_ensemble_check`). The tables use
+  one fit, which keeps the run within its time budget
+  (``benchmarks/results/kuka_nullspace_fits3`` has them with three).
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
   does. Step 1 uses 50 RBFs per task space: there the paper's locally linear
   models need far more local models on these data than the paper's 30-60
@@ -861,21 +863,23 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     return write_markdown(path, lines)
 
 
-def run_ensemble_check(policies=POLICIES, n_fits=3, *, seed=DEV_SEED, n_trajectories=250,
+def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajectories=250,
                        out="benchmarks/results", n_jobs=2):
     """Step 2 fed one step-1 fit against several (``n_nullspace_fits``).
 
     On the development data of each policy, the experiment's learner with
     ``n_nullspace_fits=n_fits``: each of its step-1 fits (own basis seed) is
-    given to step 2 alone, and then all of them together (the learner
-    itself). Writes ``kuka_ensemble.md`` with nUPE and nCPE on held-out
-    trajectories; ground truth only scores, it chooses nothing.
+    given to step 2 alone, then the first ``k`` of them stacked for every
+    ``k = 2 ... n_fits`` (the same as ``n_nullspace_fits=k``, whose seeds are
+    the first ``k``; ``k = n_fits`` is the learner itself). Writes
+    ``kuka_ensemble.md`` with nUPE and nCPE on held-out trajectories; ground
+    truth only scores, it chooses nothing.
 
     Parameters
     ----------
     policies : sequence of float, default=POLICIES
         Exponents ``p``.
-    n_fits : int, default=3
+    n_fits : int, default=6
         Step-1 fits of the stacked learner.
     seed : int, default=DEV_SEED
         Data seed and the learner's seed.
@@ -906,11 +910,17 @@ def run_ensemble_check(policies=POLICIES, n_fits=3, *, seed=DEV_SEED, n_trajecto
             return (unconstrained_policy_error(data.pi[test], pi_pred),
                     constrained_policy_error(data.pi[test], pi_pred, data.N[test]))
 
-        for k, step1 in enumerate(learner.nullspace_fits_):
-            single = clone(learner.policy).fit(X, step1.predict(X, groups=groups))
+        V = [step1.predict(X, groups=groups) for step1 in learner.nullspace_fits_]
+        for k, (step1, Vk) in enumerate(zip(learner.nullspace_fits_, V)):
+            single = clone(learner.policy).fit(X, Vk)
             lines.append((p, f"fit {k + 1} alone (random_state={step1.random_state})",
                           *errors(single.predict(data.X[test]))))
-        lines.append((p, f"all {n_fits} stacked (n_nullspace_fits={n_fits})",
+        for k in range(2, n_fits):
+            stacked = clone(learner.policy).fit(np.concatenate([X] * k),
+                                                np.concatenate(V[:k]))
+            lines.append((p, f"fits 1-{k} stacked (n_nullspace_fits={k})",
+                          *errors(stacked.predict(data.X[test]))))
+        lines.append((p, f"fits 1-{n_fits} stacked (n_nullspace_fits={n_fits})",
                       *errors(learner.predict(data.X[test]))))
     seconds = time.perf_counter() - start
     text = [
