@@ -52,10 +52,10 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         lower nCPE than each of the three alone for every policy (p = 2:
         0.076 against 0.119-0.135, nUPE 0.77 against 1.00-1.20; more than
         three added little; ``benchmarks/results/kuka_ensemble.md``, from
-        ``python -m sklearn_nullspace.experiments.kuka ensemble``), and over the 20 trials
-        of each policy nCPE 0.098 / 0.195 / 0.406 against one fit's 0.153 /
-        0.248 / 0.461 (``benchmarks/results/kuka_nullspace_fits3``), at 3x the
-        step-1 cost. With one fit it is the paper's method.
+        ``python -m sklearn_nullspace.experiments.kuka ensemble``), and over
+        the 20 trials of each policy nCPE 0.098 / 0.195 / 0.406 against one
+        fit's 0.153 / 0.248 / 0.461 (``benchmarks/results/kuka_nullspace_fits3``),
+        at 3x the step-1 cost. With one fit it is the paper's method.
 
     Attributes
     ----------
