@@ -127,8 +127,9 @@ def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):
 
 def test_ensemble_check_reports_each_fit_and_the_stacks(tmp_path):
     path = kuka.run_ensemble_check((2.0,), n_fits=3, n_trajectories=8, out=str(tmp_path), n_jobs=1)
-    rows = [line.split("|")[1:-1] for line in open(path).read().splitlines()
-            if line.startswith("| 2 |")]
+    table = [line.split("|")[1:-1] for line in open(path).read().splitlines()
+             if line.startswith("| 2 |")]
+    rows = [r for r in table if "alone" in r[1] or "stacked" in r[1]]
     assert [r[1].split(" (")[0].strip() for r in rows] == [
         "fit 1 alone", "fit 2 alone", "fit 3 alone", "fits 1-2 stacked", "fits 1-3 stacked"]
     values = np.array([[float(v) for v in r[2:4]] for r in rows])
@@ -144,6 +145,13 @@ def test_ensemble_check_reports_each_fit_and_the_stacks(tmp_path):
     expected = [f"{unconstrained_policy_error(data.pi[test], pi):.3f}",
                 f"{constrained_policy_error(data.pi[test], pi, data.N[test]):.3f}"]
     assert [v.strip() for v in rows[3][2:4]] == expected
+    # The sharing diagnostic: the mean of the fits' task-space parts has at
+    # most the energy of the largest (convexity); cosines lie in [-1, 1].
+    shared = table[len(rows):]
+    assert len(shared) == 1
+    low, high, of_mean, cos_low, cos_mean, cos_high = (float(v) for v in shared[0][1:])
+    assert 0 <= low <= high and 0 <= of_mean <= high
+    assert -1 <= cos_low <= cos_mean <= cos_high <= 1
 
 
 def test_compare_runs_uses_the_shared_seeds(tmp_path):

@@ -71,7 +71,8 @@ Choices the paper leaves open, and why:
   task-space part is each fit's own: single fits of the same data differ by
   up to 2.3x in nCPE, and step 2 fed three fits with different seeds
   (``n_nullspace_fits=3``) lands at the good end of that range for every
-  policy, while six add little (:func:`run_ensemble_check`). The tables use
+  policy, while six add little: about half of each fit's task-space part is
+  common to all bases (pairwise cosine 0.48-0.50; :func:`run_ensemble_check`). The tables use
   one fit, which keeps the run within its time budget
   (``benchmarks/results/kuka_nullspace_fits3`` has them with three).
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
@@ -872,8 +873,9 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
     given to step 2 alone, then the first ``k`` of them stacked for every
     ``k = 2 ... n_fits`` (the same as ``n_nullspace_fits=k``, whose seeds are
     the first ``k``; ``k = n_fits`` is the learner itself). Writes
-    ``kuka_ensemble.md`` with nUPE and nCPE on held-out trajectories; ground
-    truth only scores, it chooses nothing.
+    ``kuka_ensemble.md`` with nUPE and nCPE on held-out trajectories, and,
+    measured with the true ``N``, how much of their task-space parts the fits
+    share; ground truth only scores, it chooses nothing.
 
     Parameters
     ----------
@@ -895,7 +897,7 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
     path : str
     """
     start = time.perf_counter()
-    lines = []
+    lines, shared = [], []
     for p in policies:
         data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
         train, test = split_trajectories(data, seed)
@@ -922,6 +924,14 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
                           *errors(stacked.predict(data.X[test]))))
         lines.append((p, f"fits 1-{n_fits} stacked (n_nullspace_fits={n_fits})",
                       *errors(learner.predict(data.X[test]))))
+        # Diagnostic (true N): how much of the fits' task-space parts they share.
+        N = data.N[train]
+        tasks = [Vk - np.einsum("nij,nj->ni", N, Vk) for Vk in V]
+        ns2 = np.sum(data.ns[train] ** 2)
+        cosines = [np.sum(a * b) / np.sqrt(np.sum(a * a) * np.sum(b * b))
+                   for i, a in enumerate(tasks) for b in tasks[i + 1:]]
+        shared.append((p, [np.sum(t * t) / ns2 for t in tasks],
+                       np.sum(np.mean(tasks, axis=0) ** 2) / ns2, cosines))
     seconds = time.perf_counter() - start
     text = [
         "# KUKA LWR: step 2 fed one step-1 fit against several stacked",
@@ -939,6 +949,23 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
         vii = PAPER_TABLE_VII[p]["novel"]
         text.append(f"| {p:g} | {name} | {nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
                     f"{vii['nCPE'][0]:.3f} |")
+    text += [
+        "",
+        "## How much of their error out of the nullspace the fits share",
+        "",
+        "Diagnostic with the true `N` (training samples): `T_k = v_k - N v_k` is fit k's "
+        "task-space part. `task energy` is `sum ||T||^2 / sum ||ns||^2`, for each fit and "
+        "for the mean of all fits; `cosine` is `sum T_i . T_j / (||T_i|| ||T_j||)` over "
+        "all samples, for every pair of fits. With a common cosine `c`, the mean of k "
+        "fits keeps about `c + (1 - c) / k` of one fit's energy.",
+        "",
+        "| p | task energy, fits: min | max | task energy, mean of the fits | "
+        "cosine: min | mean | max |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p, energies, mean_energy, cosines in shared:
+        text.append(f"| {p:g} | {min(energies):.2e} | {max(energies):.2e} | {mean_energy:.2e} | "
+                    f"{min(cosines):.2f} | {np.mean(cosines):.2f} | {max(cosines):.2f} |")
     path = os.path.join(out, "kuka_ensemble.md")
     return write_markdown(path, text)
 
