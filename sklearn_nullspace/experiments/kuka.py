@@ -72,8 +72,8 @@ Choices the paper leaves open, and why:
   up to 2.3x in nCPE, and step 2 fed three fits with different seeds
   (``n_nullspace_fits=3``) lands at the good end of that range for every
   policy, while six add little: about half of each fit's task-space part is
-  common to all bases (pairwise cosine 0.48-0.50; :func:`run_ensemble_check`). The tables use
-  one fit, which keeps the run within its time budget
+  common to all bases (pairwise cosine 0.48-0.50; :func:`run_ensemble_check`).
+  The tables use one fit, which keeps the run within its time budget
   (``benchmarks/results/kuka_nullspace_fits3`` has them with three).
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
   does. Step 1 uses 50 RBFs per task space: there the paper's locally linear
@@ -928,7 +928,9 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
         N = data.N[train]
         tasks = [Vk - np.einsum("nij,nj->ni", N, Vk) for Vk in V]
         ns2 = np.sum(data.ns[train] ** 2)
-        cosines = [np.sum(a * b) / np.sqrt(np.sum(a * a) * np.sum(b * b))
+        # (0 rather than 0/0 for fits with no task-space part at all)
+        cosines = [np.sum(a * b) / max(np.sqrt(np.sum(a * a) * np.sum(b * b)),
+                                       np.finfo(float).tiny)
                    for i, a in enumerate(tasks) for b in tasks[i + 1:]]
         shared.append((p, [np.sum(t * t) / ns2 for t in tasks],
                        np.sum(np.mean(tasks, axis=0) ** 2) / ns2, cosines))
