@@ -855,13 +855,17 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for p, rows in zip(oracle_policies, oracles):
-        vii = PAPER_TABLE_VII[p]["novel"]
         for name, lever, share, norm, nupe, ncpe in rows:
             lines.append(f"| {p:g} | {lever:.2f} | {name} | {share:.4f} | {norm:.3f} | "
-                         f"{nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
-                         f"{vii['nCPE'][0]:.3f} |")
+                         f"{_beside_paper(p, nupe, ncpe)} |")
     path = os.path.join(out, "kuka_protocol.md")
     return write_markdown(path, lines)
+
+
+def _beside_paper(p, nupe, ncpe):
+    """Markdown cells: our nUPE and nCPE, then the paper's Novel means for ``p``."""
+    vii = PAPER_TABLE_VII[p]["novel"]
+    return f"{nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | {vii['nCPE'][0]:.3f}"
 
 
 def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajectories=250,
@@ -948,9 +952,7 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
         "|---|---|---|---|---|---|",
     ]
     for p, name, nupe, ncpe in lines:
-        vii = PAPER_TABLE_VII[p]["novel"]
-        text.append(f"| {p:g} | {name} | {nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | "
-                    f"{vii['nCPE'][0]:.3f} |")
+        text.append(f"| {p:g} | {name} | {_beside_paper(p, nupe, ncpe)} |")
     text += [
         "",
         "## How much of their error out of the nullspace the fits share",
