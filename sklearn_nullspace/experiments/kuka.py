@@ -68,8 +68,8 @@ Choices the paper leaves open, and why:
   next to nothing. The score picks 1e-4 for p = 2 and 0.001 for the others,
   its maximum inside grids that reach 3-10x below the pick (true nUPE 1.19x,
   1.18x and 1.97x the best in the grid for p = 2, 1.8, 1.5). Part of ``v``'s
-  task-space part is each fit's own: single fits of the same data differ by
-  up to 2.3x in nCPE, and step 2 fed three fits with different seeds
+  task-space part is each fit's own: single fits of the same data range over
+  0.088-0.201 in nCPE at p = 2, and step 2 fed three fits with different seeds
   (``n_nullspace_fits=3``) lands at the good end of that range for every
   policy, while six add little: about half of each fit's task-space part is
   common to all bases (pairwise cosine 0.48-0.50; :func:`run_ensemble_check`).
