@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 from sklearn.exceptions import ConvergenceWarning
 
+from sklearn_nullspace import RBFFeatures
 from sklearn_nullspace import __main__ as cli
 from sklearn_nullspace.datasets import make_kuka_lwr
 from sklearn_nullspace.experiments import EXPERIMENTS, kuka
@@ -94,6 +95,31 @@ def test_anchor_selection_writes_score_and_ground_truth(tmp_path):
     assert f"| {best:g} (chosen) |" in text and text.count("(chosen)") == 1
     values = np.array([[float(v) for v in r[2:]] for r in rows])  # E_ns x 4, nUPE, nCPE
     assert values.shape == (2, 6) and np.isfinite(values).all() and (values >= 0).all()
+
+
+def test_model_selection_reports_the_learners_it_compares(tmp_path):
+    # Tiny data, two parametric candidates: the chosen one has the highest
+    # score, and the ground-truth columns are those of that learner refitted.
+    candidates = {f"{n} RBFs": {"nullspace__basis": RBFFeatures(n)} for n in (6, 10)}
+    best, path = kuka.run_model_selection(2.0, candidates=candidates, n_trajectories=8,
+                                          out=str(tmp_path), n_jobs=1)
+    text = open(path).read()
+    rows = {r[0].strip(): r[1:] for r in (line.split("|")[1:-1]
+                                          for line in text.splitlines())
+            if r and r[0].strip().split(" (")[0] in candidates}
+    assert len(rows) == 2 and f"| {best} (chosen) |" in text
+    scores = {label.split(" (")[0]: float(r[0]) for label, r in rows.items()}
+    assert best == max(scores, key=scores.get)
+    data = make_kuka_lwr(8, p=2.0, alpha=kuka.ALPHA, random_state=kuka.DEV_SEED)
+    train, test = kuka.split_trajectories(data, kuka.DEV_SEED)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        learner = kuka.make_learner(kuka.DEV_SEED, kuka.ANCHORS[2.0]).set_params(
+            **candidates[best]).fit(data.X[train], data.U[train], data.groups[train])
+    nupe = unconstrained_policy_error(data.pi[test], learner.predict(data.X[test]))
+    chosen = rows[f"{best} (chosen)"]
+    assert float(chosen[5]) == pytest.approx(nupe, abs=5e-4)  # printed to 3 decimals
+    assert chosen[-1].strip().endswith(" s")
 
 
 def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):

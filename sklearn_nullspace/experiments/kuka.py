@@ -134,6 +134,7 @@ __all__ = [
     "make_learner",
     "run",
     "run_anchor_selection",
+    "run_model_selection",
     "compare_runs",
     "run_anchor_sweep",
     "run_ensemble_check",
@@ -580,64 +581,157 @@ def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
     path : str
         The markdown file written.
     """
-    import sklearn
-    from sklearn.model_selection import GridSearchCV, GroupKFold
-
     anchors = SELECTION_ANCHORS[p] if anchors is None else anchors
-    data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
-    train, test = split_trajectories(data, seed)
-    X, U, groups = data.X[train], data.U[train], data.groups[train]
-    start = time.perf_counter()
-    with warnings.catch_warnings(), sklearn.config_context(enable_metadata_routing=True):
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        search = GridSearchCV(make_learner(seed), {"nullspace__anchor": list(anchors)},
-                              cv=GroupKFold(n_splits=len(TASK_SPACES)), refit=False,
-                              n_jobs=n_jobs, error_score="raise")
-        search.fit(X, U, groups=groups)
-    search_seconds = time.perf_counter() - start
-    scores = search.cv_results_["mean_test_score"]
-    best = float(anchors[int(np.argmax(scores))])
-
-    gt, rows = data.groups[test], []
-    for anchor in anchors:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            learner = make_learner(seed, anchor).fit(X, U, groups)
-        ns_pred = learner.predict_nullspace(data.X[test], gt)
-        pi_pred = learner.predict(data.X[test])
-        rows.append([nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
-                     for s in TASK_SPACES]
-                    + [unconstrained_policy_error(data.pi[test], pi_pred),
-                       constrained_policy_error(data.pi[test], pi_pred, data.N[test])])
+    candidates = {f"{a:g}": {"nullspace__anchor": a} for a in anchors}
+    best, seconds, table = _select_by_score(candidates, make_learner(seed), p=p, seed=seed,
+                                            n_trajectories=n_trajectories, n_jobs=n_jobs)
     lines = [
         "# KUKA LWR: choosing step 1's anchor by the ground-truth-free score",
         "",
-        f"Produced by `python -m sklearn_nullspace.experiments.kuka select`: development data "
-        f"make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}) (not a trial seed), "
+        "Produced by `python -m sklearn_nullspace.experiments.kuka select`: development "
+        f"data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}) (not a trial seed), "
         "the experiment's learner (`make_learner`). Score: `GridSearchCV` with the "
         "learner's default score, `GroupKFold` over the 4 task spaces (each fold scores "
-        f"a task space unseen in its fit), {search_seconds:.0f} s. The ground-truth "
+        f"a task space unseen in its fit), {seconds:.0f} s. The ground-truth "
         "columns (held-out 10 % of the trajectories) are shown to check the choice; "
         "they are not used to make it.",
         "",
-        "| anchor | score (mean over folds) | "
-        + " | ".join(f"E_ns {SPACE_NAMES[s]}" for s in TASK_SPACES) + " | nUPE | nCPE |",
-        "|---" * (len(TASK_SPACES) + 4) + "|",
+        *table,
+        "",
+        f"Chosen (highest score): anchor = {best}.",
     ]
-    for anchor, score, row in zip(anchors, scores, rows):
-        mark = " (chosen)" if anchor == best else ""
-        lines.append(f"| {anchor:g}{mark} | {score:.4f} | "
-                     + " | ".join(f"{v:.3f}" for v in row) + " |")
+    path = os.path.join(out, f"kuka_anchor_selection_p{p:g}.md")
+    write_markdown(path, lines)
+    return candidates[best]["nullspace__anchor"], path
+
+
+def step1_model_candidates():
+    """Step-1 models compared by :func:`run_model_selection`, by label.
+
+    Parametric models with 30, 50 (the experiment's) and 80 k-means RBFs per
+    task space, and the paper's locally linear models (``sigma2 = 0.25``,
+    centres such that every training state has weight >= 0.7 in one).
+    """
+    candidates = {f"{n} RBFs": {"nullspace__basis": RBFFeatures(n)} for n in (30, 50, 80)}
+    candidates["locally linear, sigma2 = 0.25 (paper)"] = {
+        "nullspace__model": "local_linear", "nullspace__sigma2": SIGMA2,
+        "nullspace__basis": None}
+    return candidates
+
+
+def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories=250,
+                        out="benchmarks/results", n_jobs=2):
+    """Compare step-1 models by the ground-truth-free score, on development data.
+
+    The same search as :func:`run_anchor_selection`, over the models of
+    :func:`step1_model_candidates` at the policy's anchor ``ANCHORS[p]``;
+    the table adds each model's fit time on the whole development set.
+
+    Parameters
+    ----------
+    p : float, default=2.0
+        Exponent of the policy's potential.
+    candidates : dict, default=None
+        Label -> parameters of the learner (``nullspace__...``); None means
+        :func:`step1_model_candidates`.
+    seed : int, default=DEV_SEED
+        Data seed.
+    n_trajectories : int, default=250
+        Trajectories per task space.
+    out : str, default="benchmarks/results"
+        Output directory of ``kuka_model_selection_p<p>.md``.
+    n_jobs : int, default=2
+        joblib workers of the grid search.
+
+    Returns
+    -------
+    best : str
+        Label of the model with the highest mean score.
+    path : str
+        The markdown file written.
+    """
+    candidates = step1_model_candidates() if candidates is None else candidates
+    best, seconds, table = _select_by_score(
+        candidates, make_learner(seed, ANCHORS[p]), p=p, seed=seed,
+        n_trajectories=n_trajectories, n_jobs=n_jobs, timed=True)
+    lines = [
+        "# KUKA LWR: step 1's model by the ground-truth-free score",
+        "",
+        f"Produced by `python -m sklearn_nullspace.experiments.kuka models --p {p:g}`: "
+        f"development data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}), the "
+        f"experiment's learner with anchor {ANCHORS[p]:g} and each step-1 model. Score as "
+        f"in `kuka_anchor_selection_p{p:g}.md` (folds over the 4 task spaces), "
+        f"{seconds:.0f} s. The ground-truth columns (held-out 10 % of the trajectories) "
+        "and the fit time of both steps on the development set (one process) are there "
+        "to check the choice; they are not used to make it.",
+        "",
+        *table,
+        "",
+        f"Chosen (highest score): {best}.",
+    ]
+    path = os.path.join(out, f"kuka_model_selection_p{p:g}.md")
+    write_markdown(path, lines)
+    return best, path
+
+
+def _select_by_score(candidates, learner, *, p, seed, n_trajectories, n_jobs, timed=False):
+    """Grid search over labelled parameter settings, with ground truth beside.
+
+    Returns the best label, the search's duration in seconds and the lines
+    of the table (one row per candidate, then the paper's).
+    """
+    import sklearn
+    from sklearn.model_selection import GridSearchCV, GroupKFold
+
+    data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
+    train, test = split_trajectories(data, seed)
+    X, U, groups = data.X[train], data.U[train], data.groups[train]
+    labels = list(candidates)
+    grid = [{k: [v] for k, v in candidates[label].items()} for label in labels]
+    start = time.perf_counter()
+    with warnings.catch_warnings(), sklearn.config_context(enable_metadata_routing=True):
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        search = GridSearchCV(learner, grid, cv=GroupKFold(n_splits=len(TASK_SPACES)),
+                              refit=False, n_jobs=n_jobs, error_score="raise")
+        search.fit(X, U, groups=groups)
+    search_seconds = time.perf_counter() - start
+    # One grid per candidate, so the results come in the candidates' order.
+    scores = search.cv_results_["mean_test_score"]
+    best = labels[int(np.argmax(scores))]
+
+    gt, rows = data.groups[test], []
+    for label in labels:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            start = time.perf_counter()
+            fitted = clone(learner).set_params(**candidates[label]).fit(X, U, groups)
+            seconds = time.perf_counter() - start
+        ns_pred = fitted.predict_nullspace(data.X[test], gt)
+        pi_pred = fitted.predict(data.X[test])
+        rows.append([nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
+                     for s in TASK_SPACES]
+                    + [unconstrained_policy_error(data.pi[test], pi_pred),
+                       constrained_policy_error(data.pi[test], pi_pred, data.N[test])]
+                    + ([seconds] if timed else []))
+    head = "anchor" if not timed else "step-1 model"
+    lines = [
+        f"| {head} | score (mean over folds) | "
+        + " | ".join(f"E_ns {SPACE_NAMES[s]}" for s in TASK_SPACES) + " | nUPE | nCPE |"
+        + (" fit time |" if timed else ""),
+        "|---" * (len(TASK_SPACES) + 4 + timed) + "|",
+    ]
+    for label, score, row in zip(labels, scores, rows):
+        mark = " (chosen)" if label == best else ""
+        cells = [f"{v:.3f}" for v in row[:len(TASK_SPACES) + 2]]
+        cells += [f"{v:.0f} s" for v in row[len(TASK_SPACES) + 2:]]
+        lines.append(f"| {label}{mark} | {score:.4f} | " + " | ".join(cells) + " |")
     paper = PAPER_TABLE_VI.get(p, {})
     if paper:
         lines.append("| paper (Novel) | | " + " | ".join(
             f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES) + " | "
             + " | ".join(f"{PAPER_TABLE_VII[p]['novel'][k][0]:.3f}" for k in ("nUPE", "nCPE"))
-            + " |")
-    lines += ["", f"Chosen (highest score): anchor = {best:g}."]
-    path = os.path.join(out, f"kuka_anchor_selection_p{p:g}.md")
-    write_markdown(path, lines)
-    return best, path
+            + " |" + (" |" if timed else ""))
+    return best, search_seconds, lines
 
 
 SWEEP_ANCHORS = (0.0, 0.3, 0.1, 0.03, 0.01, 0.003)
@@ -1026,31 +1120,36 @@ def compare_runs(base="benchmarks/results/kuka_trials.csv",
 def main(argv=None):
     """Command line: ``python -m sklearn_nullspace.experiments.kuka RUN``.
 
-    ``RUN`` is ``select`` (the default), ``sweep``, ``protocol``, ``ensemble``
+    ``RUN`` is ``select`` (the default), ``models``, ``sweep``, ``protocol``, ``ensemble``
     or ``compare`` (:func:`compare_runs` with its defaults).
 
-    ``--p P ...`` picks the policies of ``select``; ``--n-jobs`` and ``--out``
+    ``--p P ...`` picks the policies of ``select`` and ``models``; ``--n-jobs`` and ``--out``
     as in the reproduction.
     """
     import argparse
 
     parser = argparse.ArgumentParser(description="KUKA development runs (not the tables)")
-    parser.add_argument("run", choices=["select", "sweep", "protocol", "ensemble", "compare"],
+    parser.add_argument("run", choices=["select", "models", "sweep", "protocol", "ensemble",
+                                        "compare"],
                         nargs="?",
                         default="select",
                         help="select: the anchor by the score (kuka_anchor_selection_p*.md); "
+                             "models: step 1's model by the score "
+                             "(kuka_model_selection_p*.md); "
                              "sweep: step-1 E_ns against the anchor (kuka_anchor_sweep.md); "
                              "protocol: the Direct baseline under other postures and gains "
                              "(kuka_protocol.md); ensemble: step 2 fed one step-1 fit "
                              "against several (kuka_ensemble.md); compare: the one-fit "
                              "and 3-fit runs on shared seeds")
     parser.add_argument("--p", type=float, nargs="+", default=list(POLICIES),
-                        help="policies to select the anchor for (select only)")
+                        help="policies of select and models")
     parser.add_argument("--n-jobs", type=int, default=2)
     parser.add_argument("--out", default="benchmarks/results")
     args = parser.parse_args(argv)
     if args.run == "select":
         return [run_anchor_selection(p=p, out=args.out, n_jobs=args.n_jobs) for p in args.p]
+    if args.run == "models":
+        return [run_model_selection(p=p, out=args.out, n_jobs=args.n_jobs) for p in args.p]
     if args.run == "protocol":
         return run_protocol_check(out=args.out, n_jobs=args.n_jobs)
     if args.run == "ensemble":
