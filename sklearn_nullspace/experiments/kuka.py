@@ -76,10 +76,22 @@ Choices the paper leaves open, and why:
   The tables use one fit, which keeps the run within its time budget
   (``benchmarks/results/kuka_nullspace_fits3`` has them with three).
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
-  does. Step 1 uses 50 RBFs per task space: there the paper's locally linear
-  models need far more local models on these data than the paper's 30-60
-  (130-190 per task space) and made step 1 several times slower in our
-  development runs (not reproduced by a script here).
+  does. Step 1 uses ``STEP1_RBFS = 50`` k-means RBFs per task space, a
+  setting of our development runs, checked against the development data's
+  ground truth: it is neither the paper's choice nor the score's.
+  :func:`run_model_selection` (``python -m sklearn_nullspace.experiments.kuka
+  models``, ``kuka_model_selection_p<p>.md``) compares 30, 50 and 80 RBFs
+  and the paper's locally linear models by the same ground-truth-free score
+  as the anchor. Here the score does not rank the models as the ground truth
+  does. At p = 2 it prefers 30 RBFs (0.814 against 0.797), whose true nUPE
+  and nCPE are 3.863 and 0.446 against 50 RBFs' 1.001 and 0.135. It ranks
+  80 RBFs last (0.755), although their E_ns is the lowest in every task
+  space. The score measures each candidate's policy along the directions
+  of that candidate's own step-1 fits on the held-out task space, so the
+  measure changes with the model. The paper's locally linear models take
+  233 s against 39 s for both steps and give nUPE 4.521, at the anchor
+  chosen for the RBFs. 80 RBFs take 84 s, and their nCPE (0.146) is no
+  better, so the tables keep 50.
 - **Held-out data**: whole trajectories, not random points: in 7-D the
   neighbours of a point are mostly on its own trajectory, so held-out points
   would be nearly training points.
@@ -583,14 +595,15 @@ def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
     """
     anchors = SELECTION_ANCHORS[p] if anchors is None else anchors
     candidates = {f"{a:g}": {"nullspace__anchor": a} for a in anchors}
-    best, seconds, table = _select_by_score(candidates, make_learner(seed), p=p, seed=seed,
-                                            n_trajectories=n_trajectories, n_jobs=n_jobs)
+    best, seconds, table = _select_by_score(
+        candidates, make_learner(seed), p=p, seed=seed, n_trajectories=n_trajectories,
+        n_jobs=n_jobs)
     lines = [
         "# KUKA LWR: choosing step 1's anchor by the ground-truth-free score",
         "",
         "Produced by `python -m sklearn_nullspace.experiments.kuka select`: development "
-        f"data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}) (not a trial seed), "
-        "the experiment's learner (`make_learner`). Score: `GridSearchCV` with the "
+        f"data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}) (not a trial "
+        "seed), the experiment's learner (`make_learner`). Score: `GridSearchCV` with the "
         "learner's default score, `GroupKFold` over the 4 task spaces (each fold scores "
         f"a task space unseen in its fit), {seconds:.0f} s. The ground-truth "
         "columns (held-out 10 % of the trajectories) are shown to check the choice; "
@@ -653,14 +666,14 @@ def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories
     candidates = step1_model_candidates() if candidates is None else candidates
     best, seconds, table = _select_by_score(
         candidates, make_learner(seed, ANCHORS[p]), p=p, seed=seed,
-        n_trajectories=n_trajectories, n_jobs=n_jobs, timed=True)
+        n_trajectories=n_trajectories, n_jobs=n_jobs, column="step-1 model", timed=True)
     lines = [
         "# KUKA LWR: step 1's model by the ground-truth-free score",
         "",
         f"Produced by `python -m sklearn_nullspace.experiments.kuka models --p {p:g}`: "
         f"development data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}), the "
-        f"experiment's learner with anchor {ANCHORS[p]:g} and each step-1 model. Score as "
-        f"in `kuka_anchor_selection_p{p:g}.md` (folds over the 4 task spaces), "
+        f"experiment's learner with anchor {ANCHORS[p]:g} and each step-1 model. Score "
+        f"as in `kuka_anchor_selection_p{p:g}.md` (folds over the 4 task spaces), "
         f"{seconds:.0f} s. The ground-truth columns (held-out 10 % of the trajectories) "
         "and the fit time of both steps on the development set (one process) are there "
         "to check the choice; they are not used to make it.",
@@ -674,11 +687,14 @@ def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories
     return best, path
 
 
-def _select_by_score(candidates, learner, *, p, seed, n_trajectories, n_jobs, timed=False):
+def _select_by_score(candidates, learner, *, p, seed, n_trajectories, n_jobs,
+                     column="anchor", timed=False):
     """Grid search over labelled parameter settings, with ground truth beside.
 
-    Returns the best label, the search's duration in seconds and the lines
-    of the table (one row per candidate, then the paper's).
+    ``column`` heads the labels' column; ``timed`` adds the fit time of each
+    candidate's refit. Returns the best label, the search's duration in
+    seconds and the lines of the table (one row per candidate, then the
+    paper's).
     """
     import sklearn
     from sklearn.model_selection import GridSearchCV, GroupKFold
@@ -713,9 +729,8 @@ def _select_by_score(candidates, learner, *, p, seed, n_trajectories, n_jobs, ti
                     + [unconstrained_policy_error(data.pi[test], pi_pred),
                        constrained_policy_error(data.pi[test], pi_pred, data.N[test])]
                     + ([seconds] if timed else []))
-    head = "anchor" if not timed else "step-1 model"
     lines = [
-        f"| {head} | score (mean over folds) | "
+        f"| {column} | score (mean over folds) | "
         + " | ".join(f"E_ns {SPACE_NAMES[s]}" for s in TASK_SPACES) + " | nUPE | nCPE |"
         + (" fit time |" if timed else ""),
         "|---" * (len(TASK_SPACES) + 4 + timed) + "|",
@@ -1120,11 +1135,11 @@ def compare_runs(base="benchmarks/results/kuka_trials.csv",
 def main(argv=None):
     """Command line: ``python -m sklearn_nullspace.experiments.kuka RUN``.
 
-    ``RUN`` is ``select`` (the default), ``models``, ``sweep``, ``protocol``, ``ensemble``
-    or ``compare`` (:func:`compare_runs` with its defaults).
+    ``RUN`` is ``select`` (the default), ``models``, ``sweep``, ``protocol``,
+    ``ensemble`` or ``compare`` (:func:`compare_runs` with its defaults).
 
-    ``--p P ...`` picks the policies of ``select`` and ``models``; ``--n-jobs`` and ``--out``
-    as in the reproduction.
+    ``--p P ...`` picks the policies of ``select`` and ``models``; ``--n-jobs``
+    and ``--out`` as in the reproduction.
     """
     import argparse
 
