@@ -83,15 +83,16 @@ Choices the paper leaves open, and why:
   models``, ``kuka_model_selection_p<p>.md``) compares 30, 50 and 80 RBFs
   and the paper's locally linear models by the same ground-truth-free score
   as the anchor. Here the score does not rank the models as the ground truth
-  does. At p = 2 it prefers 30 RBFs (0.814 against 0.797), whose true nUPE
-  and nCPE are 3.863 and 0.446 against 50 RBFs' 1.001 and 0.135. It ranks
-  80 RBFs last (0.755), although their E_ns is the lowest in every task
-  space. The score measures each candidate's policy along the directions
-  of that candidate's own step-1 fits on the held-out task space, so the
-  measure changes with the model. The paper's locally linear models take
-  233 s against 39 s for both steps and give nUPE 4.521, at the anchor
-  chosen for the RBFs. 80 RBFs take 84 s, and their nCPE (0.146) is no
-  better, so the tables keep 50.
+  does: its pick is never the model with the lowest nCPE on the development
+  set (50 RBFs at p = 2, 80 at p = 1.8, 30 at p = 1.5). At p = 2 it prefers
+  30 RBFs (0.814 against 0.797), whose true nUPE and nCPE are 3.863 and
+  0.446 against 50 RBFs' 1.001 and 0.135; at p = 1.8 the locally linear
+  models, whose nUPE is the worst (2.858). The score measures each
+  candidate's policy along the directions of that candidate's own step-1
+  fits on the held-out task space, so the measure changes with the model.
+  80 RBFs take 84 s against 39 s for both steps (p = 2), which would put
+  the reproduction over its time budget; the paper's locally linear models
+  take 233 s, at the anchor chosen for the RBFs. The tables keep 50.
 - **Held-out data**: whole trajectories, not random points: in 7-D the
   neighbours of a point are mostly on its own trajectory, so held-out points
   would be nearly training points.
