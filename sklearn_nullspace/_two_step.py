@@ -250,6 +250,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         For the true policy and ``v = ns`` every term is zero, since
         ``v_hat . y = ||ns|| = v_hat . pi``. Higher is better; 1 is perfect.
 
+        The directions ``v_hat`` come from the learner's own step 1, so two
+        learners with different step-1 models are measured with different
+        rulers. Compare settings of one model with it (the KUKA anchor:
+        ``benchmarks/results/kuka_anchor_selection_p*.md``), not model
+        classes: on the KUKA arm its pick among 30, 50 and 80 RBFs and
+        locally linear models was never the one with the lowest nCPE
+        (``benchmarks/results/kuka_model_selection_p*.md``).
+
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
