@@ -15,7 +15,7 @@ import importlib
 
 __all__ = ["EXPERIMENTS", "kuka", "planar", "toy"]
 
-_MODULES = ("kuka", "planar", "toy")
+_MODULES = ("toy", "planar", "kuka")  # the order of the paper and the CLI
 
 
 def _runner(name):
@@ -39,4 +39,4 @@ def __getattr__(name):
 
 
 #: Name -> ``run`` function of each reproducible experiment.
-EXPERIMENTS = {name: _runner(name) for name in ("toy", "planar", "kuka")}
+EXPERIMENTS = {name: _runner(name) for name in _MODULES}
