@@ -63,7 +63,8 @@ from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
 from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
-from sklearn_nullspace._nullspace import _Subproblem, curvature_gram
+from sklearn_nullspace._e1 import E1Problem
+from sklearn_nullspace._penalties import curvature_gram
 from sklearn_nullspace.datasets import make_planar_arm, make_toy
 from sklearn_nullspace.metrics import nullspace_error, projection_error
 
@@ -250,7 +251,7 @@ def optimum_e1(data, basis, smoothing_levels):
         features = fitted.transform(X)
         for smoothing in smoothing_levels:
             # A copy: the subproblem orthonormalises its features in place.
-            sub = _Subproblem(
+            sub = E1Problem(
                 features.copy(), U, None, 0.0, RCOND, smoothing,
                 lambda ortho: curvature_gram(fitted.transform, X, ortho),
             )

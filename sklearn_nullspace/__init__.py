@@ -9,6 +9,7 @@ which task space each sample was recorded in, this package learns ``pi``
 """
 
 from sklearn_nullspace._basis import LinearFeatures, RBFFeatures
+from sklearn_nullspace._local import LocalLinearRegressor
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
 from sklearn_nullspace._policy import ConstraintConsistentPolicy
 from sklearn_nullspace._two_step import TwoStepNullspaceLearner, select_policy_alpha
@@ -18,6 +19,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ConstraintConsistentPolicy",
     "LinearFeatures",
+    "LocalLinearRegressor",
     "NullspaceComponentRegressor",
     "RBFFeatures",
     "TwoStepNullspaceLearner",

@@ -1,4 +1,4 @@
-"""Command line: ``python -m sklearn_nullspace demo | reproduce``.
+"""Command line: ``python -m sklearn_nullspace demo | fit | predict``.
 
 ``demo`` generates demonstrations under several task constraints on two of the
 built-in plants (the paper's 2-D toy system and the planar 3-link arm), fits
@@ -6,13 +6,14 @@ the two-step learner and the direct baseline (plain regression of ``u``,
 paper eq. 4) on 90 % of the samples, and prints their errors on the held-out
 10 % side by side.
 
-``reproduce toy [--trials N] [--n-jobs J] [--out DIR]`` reproduces the
-paper's toy experiment (Tables I and II, Fig. 4), ``reproduce planar`` its
-planar 3-link arm experiment (Tables III-V, Fig. 5), ``reproduce kuka`` its
-7-DOF KUKA LWR experiment (Tables VI and VII); each writes CSV, markdown and
-(toy, planar) PNG files into ``DIR`` (default ``benchmarks/results``); see
-:mod:`sklearn_nullspace.experiments`. ``--trials`` defaults to the paper's
-count: 50, and 20 for the KUKA arm.
+``fit DATA.csv --state q1,q2,q3 --action dq1,dq2,dq3 --group task -o model.joblib``
+learns the two-step learner from a CSV of demonstrations (one row per sample)
+and saves it; ``predict model.joblib STATES.csv -o out.csv`` writes the learnt
+policy (and, with ``--group``, the nullspace components) at the states of a
+CSV. Model files are pickles: load only files you trust.
+
+The paper's reproduction is not part of the installed package; run it from
+the repository with ``python -m paper reproduce toy|planar|kuka``.
 """
 
 import argparse
@@ -136,16 +137,6 @@ def main(argv=None):
     p_demo = sub.add_parser("demo", help="fit two-step and direct on built-in data")
     p_demo.add_argument("--seed", type=int, default=0)
     p_demo.add_argument("--n-jobs", type=int, default=None)
-    p_rep = sub.add_parser("reproduce", help="reproduce a paper experiment (needs matplotlib)")
-    p_rep.add_argument("experiment", choices=["toy", "planar", "kuka"],
-                       help="which experiment")
-    p_rep.add_argument("--trials", type=int, default=None,
-                       help="trials per setting of the tables (paper: 50; kuka 20)")
-    p_rep.add_argument("--n-jobs", type=int, default=2, help="joblib workers over trials")
-    p_rep.add_argument("--out", default="benchmarks/results", help="output directory")
-    p_rep.add_argument("--seed", type=int, default=0, help="master seed")
-    p_rep.add_argument("--nullspace-fits", type=int, default=None,
-                       help="kuka: step-1 fits given to step 2 (default 1, the paper's)")
     p_fit = sub.add_parser("fit", help="learn the policy from a CSV of demonstrations")
     p_fit.add_argument("data", help="CSV file, one row per sample")
     p_fit.add_argument("--state", required=True, help="comma-separated state columns")
@@ -167,12 +158,7 @@ def main(argv=None):
         return fit_csv(args)
     if args.command == "predict":
         return predict_csv(args)
-    if args.command == "demo":
-        demo(seed=args.seed, n_jobs=args.n_jobs)
-    elif args.command == "reproduce":
-        return reproduce(args.experiment, n_trials=args.trials, n_jobs=args.n_jobs,
-                         out=args.out, master_seed=args.seed,
-                         nullspace_fits=args.nullspace_fits)
+    demo(seed=args.seed, n_jobs=args.n_jobs)
     return 0
 
 
@@ -228,49 +214,6 @@ def predict_csv(args):
         out[[f"ns_{a}" for a in action]] = ns
     out.to_csv(args.output, index=False)
     print(f"wrote {len(out)} rows to {args.output}")
-    return 0
-
-
-def reproduce(experiment, *, n_trials=None, n_jobs=2, out="benchmarks/results", master_seed=0,
-              nullspace_fits=None):
-    """Run one of :data:`sklearn_nullspace.experiments.EXPERIMENTS` and list its files.
-
-    Parameters
-    ----------
-    experiment : str
-        Experiment name, e.g. ``"toy"`` or ``"planar"``.
-    n_trials : int, default=None
-        Trials per setting; ``None`` means the experiment's default (the
-        paper's count).
-    n_jobs : int, default=2
-        joblib workers over trials.
-    out : str, default="benchmarks/results"
-        Output directory.
-    master_seed : int, default=0
-        The one seed of the run.
-    nullspace_fits : int, default=None
-        KUKA only: step-1 fits given to step 2 (``n_nullspace_fits``);
-        ``None`` means one, as in the paper.
-
-    Returns
-    -------
-    status : int
-        0 on success.
-    """
-    # Imported here so that ``demo`` does not load the experiment modules.
-    from sklearn_nullspace.experiments import EXPERIMENTS
-
-    kwargs = {} if n_trials is None else {"n_trials": n_trials}
-    if nullspace_fits is not None:
-        if experiment != "kuka":
-            raise ValueError("--nullspace-fits applies to the kuka experiment only.")
-        kwargs["n_nullspace_fits"] = nullspace_fits
-    paths = EXPERIMENTS[experiment](n_jobs=n_jobs, out=out, master_seed=master_seed, **kwargs)
-    wall = paths.pop("wall_seconds", None)
-    for path in paths.values():
-        print(path)
-    if wall is not None:
-        print(f"wall time: {wall:.0f} s")
     return 0
 
 

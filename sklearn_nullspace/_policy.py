@@ -41,7 +41,12 @@ from sklearn_nullspace._lm import (
     khatri_rao_rows,
     triangular_factor,
 )
-from sklearn_nullspace._local import mixture_weights, place_centers, receptive_weights, with_bias
+from sklearn_nullspace._local import (
+    LocalLinearMixture,
+    place_centers,
+    receptive_weights,
+    with_bias,
+)
 from sklearn_nullspace._validation import as_2d_targets, check_targets
 from sklearn_nullspace.metrics import inconsistency_error
 
@@ -360,10 +365,8 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         if self.model == "parametric":
             out = linear_in_features(self.basis_, X, self.coef_)
         else:
-            mix = mixture_weights(X, self.centers_, self.sigma2)
-            out = np.zeros((len(X), self.local_coefs_.shape[1]))
-            for m, center in enumerate(self.centers_):
-                out += mix[:, m : m + 1] * (with_bias(X - center) @ self.local_coefs_[m].T)
+            mixture = LocalLinearMixture(self.centers_, self.sigma2, self.local_coefs_)
+            out = mixture.predict(X)
         return out[:, 0] if self._y_1d else out
 
     def score(self, X, y, sample_weight=None):

@@ -1,4 +1,12 @@
+import sys
+from pathlib import Path
+
 import pytest
+
+# The paper's reproduction (paper/) is research code beside the package, not
+# installed with it: its tests import it from the repository. Appended, so
+# that sklearn_nullspace still comes from the installed package.
+sys.path.append(str(Path(__file__).resolve().parents[1]))
 
 try:  # one clear message instead of an ImportError per test module
     import sklearn_nullspace  # noqa: F401 (imports numpy, scipy, scikit-learn, pandas)

@@ -1,12 +1,18 @@
-"""Smoke test of benchmarks/bench_step1_robustness.py: tiny run, files appear."""
+"""Smoke runs of the benchmark scripts: tiny runs, the files appear."""
 
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_step1_robustness.py"
+pytestmark = pytest.mark.bench
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "benchmarks" / "bench_step1_robustness.py"
+COMPARE = REPO / "benchmarks" / "compare_toolbox.py"
 
 
 def _load():
@@ -71,3 +77,33 @@ def test_bench_step1_smoke(tmp_path):
     assert memory["peak_rss_mb"] > 0
     assert (tmp_path / "step1_scale.md").read_text() == text
     assert "## Targets" in text and "peak resident memory" in text
+
+
+def _reference_dir():
+    env = os.environ.get("SKLEARN_NULLSPACE_TOOLBOX_REF")
+    return Path(env) if env else REPO.parent / "shared" / "reference" / "toolbox-toy"
+
+
+def _load_compare():
+    spec = importlib.util.spec_from_file_location("compare_toolbox", COMPARE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.skipif(not (_reference_dir() / "data_linear.csv").is_file(),
+                    reason="shared toolbox reference data not available")
+def test_compare_toolbox_smoke(tmp_path):
+    compare = _load_compare()
+    paths = compare.compare(str(_reference_dir()), str(tmp_path), repeats=1, variants=False)
+    md, csv = Path(paths["md"]), Path(paths["csv"])
+    assert md.is_file() and csv.is_file()
+    df = pd.read_csv(csv)
+    assert list(df.policy) == ["linear", "sinusoid"]
+    cols = ["step1_s", "step2_s", "E_ns", "nUPE", "nCPE", "E_ns_ratio"]
+    assert np.isfinite(df[cols].to_numpy()).all()
+    # Step 1 on the linear toy is the method's easy case: far below the toolbox.
+    lin = df[df.policy == "linear"].iloc[0]
+    assert lin.E_ns < 1e-3 * lin.toolbox_E_ns
+    text = md.read_text()
+    assert "toolbox (Octave)" in text and "ddof" in text

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sklearn_nullspace import __main__ as cli
 from sklearn_nullspace.__main__ import main
 from sklearn_nullspace.datasets import make_toy
 
@@ -42,20 +43,18 @@ def test_fit_names_missing_columns(tmp_path):
         raise AssertionError("missing columns were not reported")
 
 
-def test_nullspace_fits_is_for_the_kuka_experiment_only(tmp_path):
-    with pytest.raises(ValueError, match="kuka experiment only"):
-        main(["reproduce", "toy", "--trials", "1", "--nullspace-fits", "2",
-              "--out", str(tmp_path)])
+def test_package_imports_neither_matplotlib_nor_tqdm():
+    # Both are optional extras (plots, the paper's progress bars).
+    code = ("import sys, sklearn_nullspace, sklearn_nullspace.__main__; "
+            "print('matplotlib' in sys.modules, 'tqdm' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False False"
 
 
-def test_experiment_modules_run_as_scripts_without_a_second_copy():
-    # The experiments package imports its plant modules lazily; an eager
-    # import made ``python -m sklearn_nullspace.experiments.kuka`` execute a
-    # second copy of the module, which runpy reports as a RuntimeWarning.
-    result = subprocess.run(
-        [sys.executable, "-W", "error::RuntimeWarning", "-m",
-         "sklearn_nullspace.experiments.kuka", "--help"],
-        capture_output=True, text=True, check=False,
-    )
-    assert result.returncode == 0, result.stderr
-    assert "usage" in result.stdout
+def test_demo_runs_on_the_toy_plant():
+    _, data, b1, b2 = cli._demo_problems(0)[0]  # the toy plant only, for speed
+    rows = cli.evaluate_methods(data, b1, b2, seed=0)
+    assert {r["method"] for r in rows} == {"two-step (ours)", "direct (eq. 4)"}
+    two_step, direct = rows
+    assert two_step["nCPE"] < 1e-3 * direct["nCPE"]

@@ -17,6 +17,7 @@ import sklearn_nullspace
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
     LinearFeatures,
+    LocalLinearRegressor,
     NullspaceComponentRegressor,
     RBFFeatures,
     TwoStepNullspaceLearner,
@@ -36,6 +37,7 @@ ESTIMATORS = [
     LinearFeatures(),
     _nullspace(),
     ConstraintConsistentPolicy(_rbf()),
+    LocalLinearRegressor(),
     TwoStepNullspaceLearner(_nullspace(), ConstraintConsistentPolicy(_rbf())),
 ]
 

@@ -6,7 +6,7 @@ import pytest
 
 from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
 from sklearn_nullspace.datasets import make_planar_arm
-from sklearn_nullspace.experiments._common import run_parallel
+from paper._common import run_parallel
 
 distributed = pytest.importorskip("distributed")
 

@@ -1,9 +1,13 @@
 """Step 1 internals: the local-differences start and the start schedule."""
 
-import pytest
 import numpy as np
+import pytest
 
-import sklearn_nullspace._nullspace as step1
+import sklearn_nullspace._e1 as e1
+import sklearn_nullspace._search as search
+import sklearn_nullspace._starts as starts
+from sklearn_nullspace._lm import Orthonormal
+from sklearn_nullspace._penalties import curvature_gram
 from sklearn_nullspace import LinearFeatures, NullspaceComponentRegressor
 from sklearn_nullspace.metrics import nullspace_error
 
@@ -13,29 +17,29 @@ def test_local_differences_recover_ns_under_constant_constraint(attractor_demos)
     # affine fits span exactly the task direction, so N u = ns is recovered.
     d = attractor_demos
     mask = d["groups"] == 0
-    estimate = step1.local_nullspace_targets(d["X"][mask], d["U"][mask], rank=1)
+    estimate = starts.local_nullspace_targets(d["X"][mask], d["U"][mask], rank=1)
     direct = nullspace_error(d["ns"][mask], d["U"][mask])
     assert nullspace_error(d["ns"][mask], estimate) < 1e-3 * direct
 
 
 def test_local_differences_blocks_do_not_change_the_result(attractor_demos, monkeypatch):
     d = attractor_demos
-    whole = step1.local_nullspace_targets(d["X"], d["U"], rank=1)
-    monkeypatch.setattr(step1, "_NEIGHBOUR_BLOCK", 37 * 30)  # 37 samples of 30 neighbours
-    np.testing.assert_array_equal(step1.local_nullspace_targets(d["X"], d["U"], rank=1), whole)
+    whole = starts.local_nullspace_targets(d["X"], d["U"], rank=1)
+    monkeypatch.setattr(starts, "_NEIGHBOUR_BLOCK", 37 * 30)  # 37 samples of 30 neighbours
+    np.testing.assert_array_equal(starts.local_nullspace_targets(d["X"], d["U"], rank=1), whole)
 
 
 def test_exact_start_skips_restarts(attractor_demos, monkeypatch):
     # When a deterministic start fits exactly, the perturbed starts never run.
     d = attractor_demos
     calls = []
-    original = step1._Subproblem.run
+    original = e1.E1Problem.run
 
     def counting_run(self, *args, **kwargs):
         calls.append(1)
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(step1._Subproblem, "run", counting_run)
+    monkeypatch.setattr(e1.E1Problem, "run", counting_run)
     mask = d["groups"] == 0
     # A linear policy under a constant constraint: ns is exactly linear in x.
     est = NullspaceComponentRegressor(LinearFeatures(), n_restarts=8, random_state=0)
@@ -86,8 +90,8 @@ def test_curvature_gram_is_the_summed_squared_hessian():
     rng = np.random.default_rng(0)
     X = rng.uniform(-1, 1, size=(50, 2))
     poly = PolynomialFeatures(2).fit(X)
-    ortho = step1.Orthonormal(poly.transform(X))
-    P = step1.curvature_gram(poly.transform, X, ortho)
+    ortho = Orthonormal(poly.transform(X))
+    P = curvature_gram(poly.transform, X, ortho)
     W = rng.normal(size=(3, 6))  # weights on (1, x1, x2, x1^2, x1 x2, x2^2)
     C = ortho.from_weights(W)
     hess_sq = ((2 * W[:, 3]) ** 2 + 2 * W[:, 4] ** 2 + (2 * W[:, 5]) ** 2).sum()
@@ -129,7 +133,7 @@ def test_escape_leaves_a_wrong_way_local_minimum(seed, group, monkeypatch):
         return est.fit(X, U)
 
     with_escape = fit()
-    monkeypatch.setattr(NullspaceComponentRegressor, "_escape", lambda self, s, e, r: r)
+    monkeypatch.setattr(search, "escape", lambda problems, escapes, results, *a, **k: results)
     without = fit()
     assert with_escape.training_error_[0] < 0.05 * without.training_error_[0]
     assert nullspace_error(ns, with_escape.predict(X)) < 1e-3

@@ -9,8 +9,8 @@ import pytest
 
 from sklearn_nullspace import RBFFeatures, _basis
 from sklearn_nullspace._lm import Orthonormal, khatri_rao_gram
-from sklearn_nullspace import _nullspace
-from sklearn_nullspace._nullspace import local_nullspace_targets
+from sklearn_nullspace import _penalties
+from sklearn_nullspace._starts import local_nullspace_targets
 from sklearn_nullspace._policy import consistent_least_squares
 
 
@@ -89,9 +89,9 @@ def test_curvature_gram_in_row_blocks_equals_one_block(monkeypatch):
     X = np.random.default_rng(1).uniform(-1, 1, size=(50, 3))
     rbf = RBFFeatures(10, random_state=0).fit(X)
     ortho = Orthonormal(rbf.transform(X))
-    whole = _nullspace.curvature_gram(rbf.transform, X, ortho)
-    monkeypatch.setattr(_nullspace, "CHUNK_SIZE", 7)
-    blocks = _nullspace.curvature_gram(rbf.transform, X, ortho)
+    whole = _penalties.curvature_gram(rbf.transform, X, ortho)
+    monkeypatch.setattr(_penalties, "CHUNK_SIZE", 7)
+    blocks = _penalties.curvature_gram(rbf.transform, X, ortho)
     assert np.abs(whole).max() > 0
     np.testing.assert_allclose(blocks, whole, rtol=1e-5, atol=1e-6 * np.abs(whole).max())
 

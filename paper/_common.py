@@ -1,11 +1,46 @@
-"""Helpers shared by the experiment modules: seeds, parallel trials, tables."""
+"""Helpers shared by the experiment modules: seeds, trials, result files.
+
+Every results file records the commit that produced it (:func:`commit_stamp`):
+markdown files in a first line, CSV files in a ``commit`` column, PNG files in
+their ``Source`` metadata.
+"""
 
 import csv
 import os
+import subprocess
+from functools import cache
 
 import numpy as np
 from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
+
+#: Where the runs write by default: ``paper/results`` beside this file.
+RESULTS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
+
+
+def shown_path(path):
+    """``path`` relative to the repository's root, for the text of a results file."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.abspath(path)
+    return os.path.relpath(path, root) if path.startswith(root + os.sep) else path
+
+
+@cache
+def commit_stamp():
+    """The repository's commit, ``-dirty`` if it has uncommitted changes.
+
+    ``"unknown"`` outside a git checkout.
+    """
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=12"],
+            cwd=here, capture_output=True, text=True, check=True,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return out.stdout.strip() or "unknown"
 
 
 def trial_seeds(master_seed, n, stream=0):
@@ -32,6 +67,10 @@ def run_parallel(func, tasks, *, n_jobs, desc, progress=True):
     """``[func(**task) for task in tasks]`` over joblib workers, with a progress bar.
 
     Results come back in the order of ``tasks`` whatever the completion order.
+    Every call runs with one BLAS thread, as a worker of a process pool gets
+    on a 2-core machine, so that a trial's result does not depend on
+    ``n_jobs`` or on the machine's core count (step 1 is non-convex, and
+    last-bit differences can change the minimum it ends in).
 
     Parameters
     ----------
@@ -63,24 +102,41 @@ def run_parallel(func, tasks, *, n_jobs, desc, progress=True):
 def _call_indexed(func, task):
     task = dict(task)
     i = task.pop("_index")
-    return i, func(**task)
+    with threadpool_limits(1):
+        return i, func(**task)
 
 
 def write_csv(path, rows):
-    """Write a list of dicts (same keys, in order of the first row) as CSV."""
+    """Write a list of dicts (same keys, in order of the first row) as CSV.
+
+    A ``commit`` column records :func:`commit_stamp`.
+    """
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fields = list(rows[0])
+    fields = list(rows[0]) + ["commit"]
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows(dict(row, commit=commit_stamp()) for row in rows)
 
 
 def write_markdown(path, lines):
-    """Write ``lines`` as a text file, creating its folder; returns ``path``."""
+    """Write ``lines`` as a text file, creating its folder; returns ``path``.
+
+    The first line after the title records :func:`commit_stamp`.
+    """
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    lines = list(lines)
+    at = 1 if lines and lines[0].startswith("#") else 0
+    lines[at:at] = ["", f"Commit: `{commit_stamp()}`."]
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
+    return path
+
+
+def save_figure(fig, path):
+    """Save a matplotlib figure as PNG with the commit in its metadata."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120, metadata={"Source": f"sklearn-nullspace {commit_stamp()}"})
     return path
 
 

@@ -1,30 +1,17 @@
 """Smoke tests of the toy reproduction, its command line and the toolbox comparison."""
 
-import importlib.util
-import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from sklearn_nullspace import __main__ as cli
-from sklearn_nullspace.experiments import EXPERIMENTS, toy
+from paper import EXPERIMENTS, toy
+from paper import __main__ as cli
 
-REPO = Path(__file__).resolve().parents[1]
-COMPARE = REPO / "examples" / "compare_toolbox.py"
+pytestmark = pytest.mark.paper
 
-
-def _reference_dir():
-    env = os.environ.get("SKLEARN_NULLSPACE_TOOLBOX_REF")
-    return Path(env) if env else REPO.parent / "shared" / "reference" / "toolbox-toy"
-
-
-def _load_compare():
-    spec = importlib.util.spec_from_file_location("compare_toolbox", COMPARE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +70,7 @@ def test_toy_fig4_csv(toy_run):
 
 
 def test_trial_seeds_are_reproducible_and_distinct():
-    from sklearn_nullspace.experiments._common import trial_seeds
+    from paper._common import trial_seeds
 
     a = trial_seeds(0, 50)
     assert a == trial_seeds(0, 50) and len(set(a)) == 50
@@ -108,36 +95,17 @@ def test_cli_reproduce_dispatches(monkeypatch, capsys, tmp_path):
         cli.main(["reproduce", "no-such-experiment"])
 
 
-def test_package_does_not_import_matplotlib():
+def test_cli_refuses_nullspace_fits_for_other_experiments(tmp_path):
+    with pytest.raises(ValueError, match="kuka experiment only"):
+        cli.main(["reproduce", "toy", "--trials", "1", "--nullspace-fits", "2",
+                  "--out", str(tmp_path)])
+
+
+def test_cli_runs_as_a_module_from_the_repository():
     import subprocess
     import sys
 
-    code = ("import sys, sklearn_nullspace, sklearn_nullspace.experiments, "
-            "sklearn_nullspace.__main__; print('matplotlib' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    assert out.stdout.strip() == "False"
-
-
-def test_demo_still_runs():
-    _, data, b1, b2 = cli._demo_problems(0)[0]  # the toy plant only, for speed
-    rows = cli.evaluate_methods(data, b1, b2, seed=0)
-    assert {r["method"] for r in rows} == {"two-step (ours)", "direct (eq. 4)"}
-
-
-@pytest.mark.skipif(not (_reference_dir() / "data_linear.csv").is_file(),
-                    reason="shared toolbox reference data not available")
-def test_compare_toolbox_smoke(tmp_path):
-    compare = _load_compare()
-    paths = compare.compare(str(_reference_dir()), str(tmp_path), repeats=1, variants=False)
-    md, csv = Path(paths["md"]), Path(paths["csv"])
-    assert md.is_file() and csv.is_file()
-    df = pd.read_csv(csv)
-    assert list(df.policy) == ["linear", "sinusoid"]
-    cols = ["step1_s", "step2_s", "E_ns", "nUPE", "nCPE", "E_ns_ratio"]
-    assert np.isfinite(df[cols].to_numpy()).all()
-    # Step 1 on the linear toy is the method's easy case: far below the toolbox.
-    lin = df[df.policy == "linear"].iloc[0]
-    assert lin.E_ns < 1e-3 * lin.toolbox_E_ns
-    text = md.read_text()
-    assert "toolbox (Octave)" in text and "ddof" in text
+    result = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-m", "paper",
+                             "kuka", "--help"], capture_output=True, text=True, cwd=REPO)
+    assert result.returncode == 0, result.stderr
+    assert "usage" in result.stdout and "protocol" in result.stdout

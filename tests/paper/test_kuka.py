@@ -8,10 +8,12 @@ import pytest
 from sklearn.exceptions import ConvergenceWarning
 
 from sklearn_nullspace import RBFFeatures
-from sklearn_nullspace import __main__ as cli
 from sklearn_nullspace.datasets import make_kuka_lwr
-from sklearn_nullspace.experiments import EXPERIMENTS, kuka
+from paper import EXPERIMENTS, kuka
+from paper import __main__ as cli
 from sklearn_nullspace.metrics import constrained_policy_error, unconstrained_policy_error
+
+pytestmark = pytest.mark.paper
 
 
 @pytest.fixture(scope="module")
@@ -59,14 +61,6 @@ def test_split_holds_out_whole_trajectories_of_every_task_space():
     for space in kuka.TASK_SPACES:
         held = np.unique(data.trajectory[test][data.groups[test] == space])
         assert len(held) == 2  # 10 % of 20
-
-
-def test_direct_baseline_fits_linear_data_exactly():
-    rng = np.random.default_rng(0)
-    X = rng.uniform(-1, 1, size=(300, 3))
-    U = X @ rng.normal(size=(3, 2)) + 0.5
-    direct = kuka.LocalLinearDirect().fit(X, U)
-    np.testing.assert_allclose(direct.predict(X), U, atol=1e-8)
 
 
 def test_cli_reproduce_kuka_dispatches(monkeypatch, capsys, tmp_path):

@@ -28,8 +28,7 @@ are taken at the noise-free test states against the noise-free truth (the
 same seed without noise gives the same clean data), so they measure the
 learnt functions, not the observation noise.
 
-Run it with ``python -m sklearn_nullspace reproduce toy`` or
-``examples/reproduce_toy.py``.
+Run it with ``python -m paper reproduce toy``.
 """
 
 import os
@@ -39,7 +38,7 @@ import warnings
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Ridge
-from sklearn.model_selection import GroupKFold, train_test_split
+from sklearn.model_selection import GridSearchCV, GroupKFold, train_test_split
 from sklearn.pipeline import make_pipeline
 
 from sklearn_nullspace import (
@@ -49,11 +48,14 @@ from sklearn_nullspace import (
     TwoStepNullspaceLearner,
 )
 from sklearn_nullspace.datasets import make_toy
-from sklearn_nullspace.experiments._common import (
+from paper._common import (
+    RESULTS_DIR,
     mean_sd,
     paper_cell,
     run_parallel,
+    save_figure,
     trial_seeds,
+    uniform_rows,
     write_csv,
     write_markdown,
 )
@@ -156,9 +158,10 @@ def make_direct():
 def select_step2_alpha(X, V, trajectory, alphas=STEP2_ALPHAS, n_splits=5):
     """Choose the step-2 ridge by trajectory-wise CV of the consistency score.
 
-    Ground-truth free: the score is
-    :meth:`ConstraintConsistentPolicy.score` (one minus the inconsistency of
-    held-out step-1 outputs ``V`` with the policy), on training rows only.
+    Ground-truth free: ``GridSearchCV`` with :class:`GroupKFold` over the
+    trajectories, scored by :meth:`ConstraintConsistentPolicy.score` (one
+    minus the inconsistency of held-out step-1 outputs ``V`` with the
+    policy), on training rows only.
 
     Parameters
     ----------
@@ -179,16 +182,10 @@ def select_step2_alpha(X, V, trajectory, alphas=STEP2_ALPHAS, n_splits=5):
     scores : ndarray of shape (len(alphas),)
         Mean held-out score of each candidate.
     """
-    folds = list(GroupKFold(n_splits).split(X, groups=trajectory))
-    scores = []
-    for alpha in alphas:
-        fold_scores = []
-        for train, test in folds:
-            est = ConstraintConsistentPolicy(_basis(), alpha=alpha).fit(X[train], V[train])
-            fold_scores.append(est.score(X[test], V[test]))
-        scores.append(np.mean(fold_scores))
-    scores = np.asarray(scores)
-    return alphas[int(np.argmax(scores))], scores
+    search = GridSearchCV(ConstraintConsistentPolicy(_basis()), {"alpha": list(alphas)},
+                          cv=GroupKFold(n_splits), refit=False)
+    search.fit(X, V, groups=trajectory)
+    return alphas[search.best_index_], search.cv_results_["mean_test_score"]
 
 
 def _group_metrics(row, truth_ns, U, pred_ns, groups):
@@ -453,7 +450,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
     lines = [
         "# Toy experiment (paper section IV-A): Tables I and II",
         "",
-        f"Produced by `python -m sklearn_nullspace reproduce toy` ({n_trials} trials per "
+        f"Produced by `python -m paper reproduce toy` ({n_trials} trials per "
         "policy; test errors on a random 10 % of the points of each trial). "
         "Ours: mean ± s.d. and median; the paper's: mean ± s.d.",
         "",
@@ -608,12 +605,12 @@ def plot_fig4(rows, path):
     axes[0].set_title(f"Limit-cycle policy, two-step method: mean of {n} trials "
                       "(band: quartiles)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
 
-def run(n_trials=50, *, n_jobs=2, out="benchmarks/results", master_seed=0, fig_trials=10,
+def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, fig_trials=10,
         noise_levels=NOISE_LEVELS, trajectory_counts=TRAJECTORY_COUNTS, policies=POLICIES,
         progress=True):
     """Run the whole toy reproduction and write its files into ``out``.
@@ -624,7 +621,7 @@ def run(n_trials=50, *, n_jobs=2, out="benchmarks/results", master_seed=0, fig_t
         Trials per policy for Tables I and II (the paper: 50).
     n_jobs : int, default=2
         joblib workers over trials.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory (created).
     master_seed : int, default=0
         The one seed of the run.
@@ -656,19 +653,11 @@ def run(n_trials=50, *, n_jobs=2, out="benchmarks/results", master_seed=0, fig_t
         "fig4_csv": os.path.join(out, "toy_fig4.csv"),
         "fig4_png": os.path.join(out, "toy_fig4.png"),
     }
-    write_csv(paths["trials_csv"], _uniform(rows))
-    write_csv(paths["fig4_csv"], _uniform(fig_rows))
+    write_csv(paths["trials_csv"], uniform_rows(rows))
+    write_csv(paths["fig4_csv"], uniform_rows(fig_rows))
     plot_fig4(fig_rows, paths["fig4_png"])
     wall = time.perf_counter() - start
     write_tables(rows, paths["tables_md"], wall_seconds=wall, n_trials=n_trials,
                  fig_rows=fig_rows)
     paths["wall_seconds"] = wall
     return paths
-
-
-def _uniform(rows):
-    """Rows with the union of all keys (missing ones empty), in first-seen order."""
-    keys = []
-    for row in rows:
-        keys += [k for k in row if k not in keys]
-    return [{k: row.get(k, "") for k in keys} for row in rows]

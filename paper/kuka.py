@@ -30,7 +30,7 @@ Choices the paper leaves open, and why:
 - **Posture.** ``q0 = LWR_DEFAULT_POSTURE`` (a bent, well-conditioned arm
   with the flange in the target box). The paper's Direct rows cannot be
   matched together by any posture and gain we tried
-  (:func:`run_protocol_check`, ``python -m sklearn_nullspace.experiments.kuka
+  (:func:`run_protocol_check`, ``python -m paper kuka
   protocol``, ``kuka_protocol.md``; Direct alone, development data).
   Direct's nUPE falls with ``||mean pi||^2 / sum var pi``, the policy's
   squared mean against the variance nUPE divides by, and comes near the
@@ -42,7 +42,7 @@ Choices the paper leaves open, and why:
   paper's objective) is zero not only at ``ns`` but at every ``P_S ns`` for
   ``S`` a subspace of the nullspace: minimised alone, E1 lets ``v`` shrink
   into such subspaces (E_ns 1.4-3.1 on the development set,
-  ``kuka_anchor_sweep.md`` from ``python -m sklearn_nullspace.experiments.kuka
+  ``kuka_anchor_sweep.md`` from ``python -m paper kuka
   sweep``). We add the penalty ``anchor * sum ||v - v_direct||^2``, which
   selects the largest consistent component (see
   ``NullspaceComponentRegressor(anchor=...)``).
@@ -50,7 +50,7 @@ Choices the paper leaves open, and why:
   ground-truth-free two-step score, ``GridSearchCV`` with ``GroupKFold`` over
   the task spaces, on a development data set of that policy
   (``random_state=0``; :func:`run_anchor_selection`, run by ``python -m
-  sklearn_nullspace.experiments.kuka select``, writes
+  paper kuka select``, writes
   ``kuka_anchor_selection_p<p>.md``).
   The anchor trades two kinds of step-1 error. A large one pulls ``v`` out
   of the nullspace towards the direct fit's task part; a small one lets
@@ -74,12 +74,12 @@ Choices the paper leaves open, and why:
   policy, while six add little: about half of each fit's task-space part is
   common to all bases (pairwise cosine 0.48-0.50; :func:`run_ensemble_check`).
   The tables use one fit, which keeps the run within its time budget
-  (``benchmarks/results/kuka_nullspace_fits3`` has them with three).
+  (``paper/results/kuka_nullspace_fits3`` has them with three).
 - **Models.** Step 2 uses the paper's locally linear models, as the paper
   does. Step 1 uses ``STEP1_RBFS = 50`` k-means RBFs per task space, a
   setting of our development runs, checked against the development data's
   ground truth: it is neither the paper's choice nor the score's.
-  :func:`run_model_selection` (``python -m sklearn_nullspace.experiments.kuka
+  :func:`run_model_selection` (``python -m paper kuka
   models``, ``kuka_model_selection_p<p>.md``) compares 30, 50 and 80 RBFs
   and the paper's locally linear models by the same ground-truth-free score
   as the anchor. Here the score does not rank the models as the ground truth
@@ -97,8 +97,7 @@ Choices the paper leaves open, and why:
   neighbours of a point are mostly on its own trajectory, so held-out points
   would be nearly training points.
 
-Run it with ``python -m sklearn_nullspace reproduce kuka`` or
-``examples/reproduce_kuka.py``.
+Run it with ``python -m paper reproduce kuka``.
 """
 
 import os
@@ -112,17 +111,18 @@ from sklearn.model_selection import GroupShuffleSplit
 
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
+    LocalLinearRegressor,
     NullspaceComponentRegressor,
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
-from sklearn_nullspace._local import place_centers, receptive_weights, with_bias
-from sklearn_nullspace._nullspace import _LocalLinearComponent
 from sklearn_nullspace.datasets import LWR_DEFAULT_POSTURE, make_kuka_lwr
-from sklearn_nullspace.experiments._common import (
+from paper._common import (
+    RESULTS_DIR,
     mean_sd,
     paper_cell,
     run_parallel,
+    shown_path,
     trial_seeds,
     uniform_rows,
     write_csv,
@@ -141,7 +141,6 @@ __all__ = [
     "PAPER_TABLE_VII",
     "POLICIES",
     "TASK_SPACES",
-    "LocalLinearDirect",
     "direct_predictions",
     "evaluate_trial",
     "make_learner",
@@ -200,46 +199,6 @@ PAPER_TABLE_VII = {
 }
 
 
-class LocalLinearDirect:
-    """Direct baseline: locally weighted linear least squares of ``u`` on ``x``.
-
-    The receptive fields are those of the paper's local models (variance
-    ``sigma2``, centres such that every training state has weight >= 0.7 in
-    one); each local model is a weighted least-squares fit of ``(x - c, 1)``
-    to ``u``, and predictions blend them with normalised weights.
-
-    Parameters
-    ----------
-    sigma2 : float, default=0.25
-        Receptive-field variance.
-    """
-
-    def __init__(self, sigma2=SIGMA2):
-        self.sigma2 = sigma2
-
-    def fit(self, X, U):
-        """Fit the local models; returns ``self``."""
-        self.centers_ = place_centers(X, self.sigma2)
-        weights = receptive_weights(X, self.centers_, self.sigma2)
-        # All local models' weighted normal equations in (x, 1) at once, by
-        # two matmuls over the samples: a local fit in (x - c, 1) is the same
-        # line, its offset moved to c.
-        xb = with_bias(X)
-        n, p = xb.shape
-        gram = (weights.T @ (xb[:, :, None] * xb[:, None, :]).reshape(n, p * p)).reshape(-1, p, p)
-        rhs = (weights.T @ (xb[:, :, None] * U[:, None, :]).reshape(n, -1)).reshape(-1, p, U.shape[1])
-        coefs = np.linalg.pinv(gram, rcond=1e-12, hermitian=True) @ rhs
-        slopes = coefs[:, :-1]
-        offsets = coefs[:, -1:] + np.einsum("mi,mij->mj", self.centers_, slopes)[:, None, :]
-        # (n_models, d, p), the layout of step 1's local-linear mixture.
-        self.coefs_ = np.concatenate([slopes, offsets], axis=1).transpose(0, 2, 1)
-        return self
-
-    def predict(self, X):
-        """Blend of the local predictions at the states ``X``."""
-        return _LocalLinearComponent(self.centers_, self.sigma2, self.coefs_).predict(X)
-
-
 def split_trajectories(data, seed, test_size=0.1):
     """Train and test row indices: ``test_size`` of each task space's trajectories.
 
@@ -280,8 +239,8 @@ def direct_predictions(X, U, groups, Xt, gt):
     ns_pred = np.zeros((len(Xt), U.shape[1]))
     for space in np.unique(gt):
         m, mt = groups == space, gt == space
-        ns_pred[mt] = LocalLinearDirect().fit(X[m], U[m]).predict(Xt[mt])
-    return ns_pred, LocalLinearDirect().fit(X, U).predict(Xt)
+        ns_pred[mt] = LocalLinearRegressor(SIGMA2).fit(X[m], U[m]).predict(Xt[mt])
+    return ns_pred, LocalLinearRegressor(SIGMA2).fit(X, U).predict(Xt)
 
 
 def make_learner(seed, anchor=ANCHORS[2.0], n_nullspace_fits=1):
@@ -452,10 +411,10 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     lines = [
         "# 7-DOF KUKA LWR-III experiment (paper section IV-C): Tables VI and VII",
         "",
-        f"Produced by `python -m sklearn_nullspace reproduce kuka` ({n_trials or '?'} "
+        f"Produced by `python -m paper reproduce kuka` ({n_trials or '?'} "
         "trials per policy; test errors on a random 10 % of the trajectories of each "
         f"task space). Policy gain alpha = {gain} (calibrated on the Direct baseline, "
-        f"see `sklearn_nullspace/experiments/kuka.py`). Ours: step 1 {STEP1_RBFS} RBFs per "
+        f"see `paper/kuka.py`). Ours: step 1 {STEP1_RBFS} RBFs per "
         f"task space with anchor = {anchors} (chosen by the ground-truth-free score, "
         "`kuka_anchor_selection_p*.md`), step 2 the paper's local linear models "
         f"(sigma2 = {SIGMA2}){stacked}; mean ± s.d. and median. The paper's: mean ± s.d.",
@@ -509,7 +468,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     return path
 
 
-def run(n_trials=20, *, n_jobs=2, out="benchmarks/results", master_seed=0,
+def run(n_trials=20, *, n_jobs=2, out=RESULTS_DIR, master_seed=0,
         policies=POLICIES, progress=True, **trial_kw):
     """Run the KUKA reproduction and write its files into ``out``.
 
@@ -519,7 +478,7 @@ def run(n_trials=20, *, n_jobs=2, out="benchmarks/results", master_seed=0,
         Trials per policy (the paper: 20).
     n_jobs : int, default=2
         joblib workers over trials.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory (created).
     master_seed : int, default=0
         The one seed of the run.
@@ -560,7 +519,7 @@ SELECTION_ANCHORS = {2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001, 3e-5),
 
 
 def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
-                         n_trajectories=250, out="benchmarks/results", n_jobs=2):
+                         n_trajectories=250, out=RESULTS_DIR, n_jobs=2):
     """Choose step 1's anchor by the ground-truth-free score, on development data.
 
     ``GridSearchCV`` over ``nullspace__anchor`` with the learner's default
@@ -582,7 +541,7 @@ def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
         Data seed.
     n_trajectories : int, default=250
         Trajectories per task space.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory of ``kuka_anchor_selection_p<p>.md``.
     n_jobs : int, default=2
         joblib workers of the grid search.
@@ -602,7 +561,7 @@ def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
     lines = [
         "# KUKA LWR: choosing step 1's anchor by the ground-truth-free score",
         "",
-        "Produced by `python -m sklearn_nullspace.experiments.kuka select`: development "
+        "Produced by `python -m paper kuka select`: development "
         f"data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}) (not a trial "
         "seed), the experiment's learner (`make_learner`). Score: `GridSearchCV` with the "
         "learner's default score, `GroupKFold` over the 4 task spaces (each fold scores "
@@ -634,7 +593,7 @@ def step1_model_candidates():
 
 
 def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories=250,
-                        out="benchmarks/results", n_jobs=2):
+                        out=RESULTS_DIR, n_jobs=2):
     """Compare step-1 models by the ground-truth-free score, on development data.
 
     The same search as :func:`run_anchor_selection`, over the models of
@@ -652,7 +611,7 @@ def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories
         Data seed.
     n_trajectories : int, default=250
         Trajectories per task space.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory of ``kuka_model_selection_p<p>.md``.
     n_jobs : int, default=2
         joblib workers of the grid search.
@@ -671,7 +630,7 @@ def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories
     lines = [
         "# KUKA LWR: step 1's model by the ground-truth-free score",
         "",
-        f"Produced by `python -m sklearn_nullspace.experiments.kuka models --p {p:g}`: "
+        f"Produced by `python -m paper kuka models --p {p:g}`: "
         f"development data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}), the "
         f"experiment's learner with anchor {ANCHORS[p]:g} and each step-1 model. Score "
         f"as in `kuka_anchor_selection_p{p:g}.md` (folds over the 4 task spaces), "
@@ -754,7 +713,7 @@ SWEEP_ANCHORS = (0.0, 0.3, 0.1, 0.03, 0.01, 0.003)
 
 
 def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajectories=250,
-                     out="benchmarks/results", n_jobs=2):
+                     out=RESULTS_DIR, n_jobs=2):
     """Step 1's E_ns per task space against the anchor weight, development data.
 
     ``anchor=0`` is the paper's objective alone (E1 from the direct start, no
@@ -771,7 +730,7 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
         Data seed.
     n_trajectories : int, default=250
         Trajectories per task space.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory of ``kuka_anchor_sweep.md``.
     n_jobs : int, default=2
         joblib workers over (anchor, task space) fits.
@@ -803,7 +762,7 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
     lines = [
         "# KUKA LWR: step-1 E_ns against the anchor weight (development data)",
         "",
-        f"Produced by `python -m sklearn_nullspace.experiments.kuka sweep`: make_kuka_lwr(p={p}, "
+        f"Produced by `python -m paper kuka sweep`: make_kuka_lwr(p={p}, "
         f"alpha={ALPHA}, random_state={seed}), {STEP1_RBFS} RBFs per task space, test "
         "points on 10 % of the trajectories. anchor 0 is E1 alone from the direct start "
         "(the paper's objective and the authors' toolbox). Ground truth is used here "
@@ -837,7 +796,7 @@ PROTOCOL_GAINS = (ALPHA, 0.05)
 
 def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5), *,
                        oracle_policies=POLICIES, seed=DEV_SEED, n_trajectories=250,
-                       out="benchmarks/results", n_jobs=2):
+                       out=RESULTS_DIR, n_jobs=2):
     """The Direct baseline's errors under other postures and policy gains.
 
     The paper's Direct rows are a fingerprint of its protocol, which leaves
@@ -868,7 +827,7 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         Data seed.
     n_trajectories : int, default=250
         Trajectories per task space.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory.
     n_jobs : int, default=2
         joblib workers over the configurations.
@@ -928,7 +887,7 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     lines = [
         "# KUKA LWR: the Direct baseline under other postures and gains; what step 2 is fed",
         "",
-        "Produced by `python -m sklearn_nullspace.experiments.kuka protocol`: the Direct "
+        "Produced by `python -m paper kuka protocol`: the Direct "
         f"baseline alone (no part of our method) on make_kuka_lwr(p, alpha, posture, "
         f"random_state={seed}), test points on 10 % of the trajectories, {seconds:.0f} s. "
         "The reproduction uses the first posture and alpha = "
@@ -979,7 +938,7 @@ def _beside_paper(p, nupe, ncpe):
 
 
 def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajectories=250,
-                       out="benchmarks/results", n_jobs=2):
+                       out=RESULTS_DIR, n_jobs=2):
     """Step 2 fed one step-1 fit against several (``n_nullspace_fits``).
 
     On the development data of each policy, the experiment's learner with
@@ -1001,7 +960,7 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
         Data seed and the learner's seed.
     n_trajectories : int, default=250
         Trajectories per task space.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory.
     n_jobs : int, default=2
         Workers of step 1 (over task spaces).
@@ -1052,7 +1011,7 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
     text = [
         "# KUKA LWR: step 2 fed one step-1 fit against several stacked",
         "",
-        "Produced by `python -m sklearn_nullspace.experiments.kuka ensemble`: development data "
+        "Produced by `python -m paper kuka ensemble`: development data "
         f"make_kuka_lwr(p, alpha={ALPHA}, random_state={seed}), the experiment's learner "
         f"(`make_learner`, anchor `ANCHORS[p]`) with `n_nullspace_fits={n_fits}`; errors on "
         f"the held-out 10 % of the trajectories; {seconds:.0f} s. Each fit's step 1 differs "
@@ -1084,9 +1043,9 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
     return write_markdown(path, text)
 
 
-def compare_runs(base="benchmarks/results/kuka_trials.csv",
-                 other="benchmarks/results/kuka_nullspace_fits3/kuka_trials.csv",
-                 out="benchmarks/results/kuka_nullspace_fits3"):
+def compare_runs(base=os.path.join(RESULTS_DIR, "kuka_trials.csv"),
+                 other=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3", "kuka_trials.csv"),
+                 out=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3")):
     """Two reproduction runs side by side on the trial seeds they share.
 
     Writes ``comparison.md`` into ``out``: per policy, mean ± s.d. of the
@@ -1112,8 +1071,9 @@ def compare_runs(base="benchmarks/results/kuka_trials.csv",
     lines = [
         "# KUKA LWR: two reproduction runs on their shared trial seeds",
         "",
-        f"Produced by `python -m sklearn_nullspace.experiments.kuka compare`: `{base}` "
-        f"(base) against `{other}` (other) on the {len(shared)} trial seeds both have.",
+        f"Produced by `python -m paper kuka compare`: `{shown_path(base)}` (base) "
+        f"against `{shown_path(other)}` (other) on the {len(shared)} trial seeds both "
+        "have.",
         "",
         "| p | trials | nUPE base | nUPE other | nCPE base | nCPE other | nCPE Direct | "
         "nCPE paper |",
@@ -1131,49 +1091,3 @@ def compare_runs(base="benchmarks/results/kuka_trials.csv",
             f"{mean_sd(novel['other'].nCPE, '{:.3f}')} | {direct.nCPE.mean():.3f} | "
             f"{paper_cell(paper, '{:.3f}')} |")
     return write_markdown(os.path.join(out, "comparison.md"), lines)
-
-
-def main(argv=None):
-    """Command line: ``python -m sklearn_nullspace.experiments.kuka RUN``.
-
-    ``RUN`` is ``select`` (the default), ``models``, ``sweep``, ``protocol``,
-    ``ensemble`` or ``compare`` (:func:`compare_runs` with its defaults).
-
-    ``--p P ...`` picks the policies of ``select`` and ``models``; ``--n-jobs``
-    and ``--out`` as in the reproduction.
-    """
-    import argparse
-
-    parser = argparse.ArgumentParser(description="KUKA development runs (not the tables)")
-    parser.add_argument("run", choices=["select", "models", "sweep", "protocol", "ensemble",
-                                        "compare"],
-                        nargs="?",
-                        default="select",
-                        help="select: the anchor by the score (kuka_anchor_selection_p*.md); "
-                             "models: step 1's model by the score "
-                             "(kuka_model_selection_p*.md); "
-                             "sweep: step-1 E_ns against the anchor (kuka_anchor_sweep.md); "
-                             "protocol: the Direct baseline under other postures and gains "
-                             "(kuka_protocol.md); ensemble: step 2 fed one step-1 fit "
-                             "against several (kuka_ensemble.md); compare: the one-fit "
-                             "and 3-fit runs on shared seeds")
-    parser.add_argument("--p", type=float, nargs="+", default=list(POLICIES),
-                        help="policies of select and models")
-    parser.add_argument("--n-jobs", type=int, default=2)
-    parser.add_argument("--out", default="benchmarks/results")
-    args = parser.parse_args(argv)
-    if args.run == "select":
-        return [run_anchor_selection(p=p, out=args.out, n_jobs=args.n_jobs) for p in args.p]
-    if args.run == "models":
-        return [run_model_selection(p=p, out=args.out, n_jobs=args.n_jobs) for p in args.p]
-    if args.run == "protocol":
-        return run_protocol_check(out=args.out, n_jobs=args.n_jobs)
-    if args.run == "ensemble":
-        return run_ensemble_check(out=args.out, n_jobs=args.n_jobs)
-    if args.run == "compare":
-        return compare_runs()
-    return run_anchor_sweep(out=args.out, n_jobs=args.n_jobs)
-
-
-if __name__ == "__main__":
-    print(main())

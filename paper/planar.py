@@ -33,8 +33,7 @@ for 200 steps, under the true policy, ours and Direct. The figure draws the
 paper's settings with step 2's ridge chosen by held-out task spaces (no
 ground truth); the Fig. 5 table lists every variant.
 
-Run it with ``python -m sklearn_nullspace reproduce planar`` or
-``examples/reproduce_planar.py``.
+Run it with ``python -m paper reproduce planar``.
 """
 
 import os
@@ -57,10 +56,12 @@ from sklearn_nullspace import (
 from sklearn_nullspace import select_policy_alpha
 from sklearn_nullspace.control import rollout
 from sklearn_nullspace.datasets import PlanarArm, make_planar_arm
-from sklearn_nullspace.experiments._common import (
+from paper._common import (
+    RESULTS_DIR,
     mean_sd,
     paper_cell,
     run_parallel,
+    save_figure,
     trial_seeds,
     uniform_rows,
     write_csv,
@@ -478,7 +479,7 @@ def plot_fig5(runs, path):
     fig.suptitle("Planar 3-link arm, policies of trial 0: true (black), ours (red), "
                  "direct (blue); start q = (90, 45, -20) deg", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -604,7 +605,7 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
     lines = [
         "# Planar 3-link arm (paper section IV-B): Tables III, IV, V and Fig. 5",
         "",
-        f"Produced by `python -m sklearn_nullspace reproduce planar` ({n_trials} trials; "
+        f"Produced by `python -m paper reproduce planar` ({n_trials} trials; "
         "test errors on a random 10 % of the points of each trial, Table V on fresh "
         "data under the unseen constraint). Ours: mean ± s.d. and median; the paper's: "
         "mean ± s.d. The paper's Novel values are printed beside both of our two-step "
@@ -744,7 +745,7 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
     return path
 
 
-def run(n_trials=50, *, n_jobs=2, out="benchmarks/results", master_seed=0, n_rbf=N_RBF,
+def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, n_rbf=N_RBF,
         variants=NOVEL_VARIANTS, fig_steps=FIG5_STEPS, progress=True):
     """Run the whole planar-arm reproduction and write its files into ``out``.
 
@@ -754,7 +755,7 @@ def run(n_trials=50, *, n_jobs=2, out="benchmarks/results", master_seed=0, n_rbf
         Trials for Tables III-V (the paper: 50).
     n_jobs : int, default=2
         joblib workers over trials.
-    out : str, default="benchmarks/results"
+    out : str, default=RESULTS_DIR
         Output directory (created).
     master_seed : int, default=0
         The one seed of the run.

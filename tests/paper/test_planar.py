@@ -4,8 +4,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sklearn_nullspace import __main__ as cli
-from sklearn_nullspace.experiments import EXPERIMENTS, planar
+from paper import EXPERIMENTS, planar
+from paper import __main__ as cli
+
+pytestmark = pytest.mark.paper
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ The reference folder is found at ``$SKLEARN_NULLSPACE_TOOLBOX_REF`` or else
 
 Usage::
 
-    python examples/compare_toolbox.py [--reference DIR] [--out benchmarks/results]
+    python benchmarks/compare_toolbox.py [--reference DIR] [--out benchmarks/results]
 """
 
 import argparse
@@ -35,11 +35,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from sklearn.exceptions import ConvergenceWarning
+from sklearn.model_selection import GridSearchCV, GroupKFold
 from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import ConstraintConsistentPolicy, NullspaceComponentRegressor, RBFFeatures
-from sklearn_nullspace._nullspace import _SCREEN_ITER
-from sklearn_nullspace.experiments.toy import select_step2_alpha
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -49,6 +48,8 @@ from sklearn_nullspace.metrics import (
 
 REPO = Path(__file__).resolve().parents[1]
 ENV_VAR = "SKLEARN_NULLSPACE_TOOLBOX_REF"
+# Step-2 ridges of the "step-2 ridge by CV" row, strongest first.
+CV_ALPHAS = (1e-6, 1e-8, 1e-10, 1e-12, 0.0)
 FILES = {"linear": "data_linear.csv", "sinusoid": "data_sinusoid.csv"}
 
 # The toolbox's results on these files, copied from the table of
@@ -158,7 +159,12 @@ def evaluate(data, *, step1_params=None, cv_alpha=False, repeats=3, seed=0):
     V = step1.predict(X, g)
     alpha = ConstraintConsistentPolicy().alpha  # the default ("gcv")
     if cv_alpha:
-        alpha, _ = select_step2_alpha(X, V, data["trajectory"][tr])
+        # Trajectory-wise CV of the ground-truth-free consistency score.
+        search = GridSearchCV(
+            ConstraintConsistentPolicy(RBFFeatures(100, centers="grid")),
+            {"alpha": list(CV_ALPHAS)}, cv=GroupKFold(5), refit=False,
+        ).fit(X, V, groups=data["trajectory"][tr])
+        alpha = search.best_params_["alpha"]
     step2 = ConstraintConsistentPolicy(RBFFeatures(100, centers="grid"), alpha=alpha)
     t2, step2 = _median_time(lambda: step2.fit(X, V), repeats)
     alpha = step2.alpha_  # the penalty actually used
@@ -341,7 +347,7 @@ def _markdown(rows, repeats):
         "projections N and is normalised by var(pi).",
         f"- Step-1 variants: 'default' runs {_n_starts()} starts per group (the direct "
         f"fit, the local-differences estimate, {_n_starts() - 2} perturbations), "
-        f"screens them for {_SCREEN_ITER} LM iterations (the perturbed ones only when "
+        "screens them for a few LM iterations (the perturbed ones only when "
         "no deterministic start fits exactly) and continues the best quarter; "
         "'one start' variants run a "
         "single start per group (`n_restarts=0` and `init='differences'` or "

@@ -1,0 +1,159 @@
+"""One step-1 problem: the projection error E1 of one group (or local model).
+
+For the samples of one group (one task constraint ``A_k``) step 1 learns
+``v(x)`` with ``v(x_n) ~ ns_n`` by minimising the paper's eq. (8),
+
+    E1 = sum_n w_n || P~_n u_n - v(x_n) ||^2,   P~_n = v_n v_n^T / ||v_n||^2,
+
+with Levenberg-Marquardt (:mod:`sklearn_nullspace._lm`). An
+:class:`E1Problem` holds what every run on that group shares: the
+orthonormalised features, the actions and weights, the ridge and the
+refinement's penalty. The search over starts lives in
+:mod:`sklearn_nullspace._search`.
+"""
+
+import numpy as np
+from threadpoolctl import ThreadpoolController
+
+from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
+from sklearn_nullspace._penalties import anchor_path, anchored_penalty, smoothing_penalty
+
+# Relative E1 below which a start is taken to be in the zero-residual basin.
+_ZERO_RESIDUAL = 1e-10
+# Relative tolerance of the intermediate stages of the anchored continuation.
+_STAGE_TOL = 1e-4
+
+_CONTROLLER = []
+
+
+def one_blas_thread():
+    """Context manager limiting BLAS to one thread.
+
+    The controller (which scans the loaded libraries, ~3 ms) is made once
+    per process: a fit runs dozens of short LM runs, and scanning for each
+    took 7 % of a small fit.
+    """
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
+
+
+class E1Problem:
+    """One weighted E1 fit: orthonormal features, actions, weights, penalty.
+
+    Parameters
+    ----------
+    features : ndarray of shape (n_samples, m)
+        The model's features at the samples; with ``owned=True`` their buffer
+        is reused for the orthonormal features.
+    U : ndarray of shape (n_samples, d)
+        Actions.
+    weights : ndarray of shape (n_samples,) or None
+        Sample weights (a local model's receptive field), or None.
+    alpha : float
+        Ridge penalty on the feature weights.
+    rcond : float
+        Relative singular-value cut-off of the orthonormalisation.
+    smoothing : float, default=0.0
+        Weight of the curvature penalty of the refinement runs.
+    curvature : callable or None, default=None
+        ``curvature(basis)`` returns the curvature Gram matrix of the
+        orthonormal features (:func:`~sklearn_nullspace._penalties.curvature_gram`).
+        With ``smoothing > 0`` it becomes the penalty of the runs with
+        ``refine=True`` (:func:`~sklearn_nullspace._penalties.smoothing_penalty`);
+        the search over starts uses the ridge alone.
+    owned : bool, default=True
+        Whether ``features`` may be overwritten.
+    """
+
+    def __init__(
+        self, features, U, weights, alpha, rcond, smoothing=0.0, curvature=None,
+        owned=True,
+    ):
+        # The features are the fit's largest array and used for nothing else:
+        # their buffer becomes Q's (one n x m array per group, not two).
+        self.basis = Orthonormal(features, weights, rcond=rcond, overwrite_features=owned)
+        self.U = U
+        self.weights = weights
+        if alpha > 0:
+            self.ridge = alpha / self.basis.svals**2
+        else:
+            self.ridge = np.zeros(self.basis.rank)
+        self.penalty = self.ridge if alpha > 0 else None
+        w = np.ones(len(U)) if weights is None else weights
+        self.scale = float(w @ (U * U).sum(axis=1))
+        self.refine_penalty = None
+        if smoothing > 0 and curvature is not None:
+            self.refine_penalty = smoothing_penalty(
+                curvature(self.basis), smoothing, self.scale, self.penalty
+            )
+        mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
+        self.eps2 = 1e-12 * mean_sq
+
+    def exact(self, res):
+        """Whether an LM result is in the zero-residual basin."""
+        return res.e1 <= _ZERO_RESIDUAL * self.scale
+
+    def wrong_way(self, C):
+        """Whether the model with coefficients ``C`` has any ``v . u < 0``."""
+        V = self.basis.Q @ C.T
+        return bool(np.any(np.einsum("ij,ij->i", V, self.U) < 0))
+
+    def reprojected_start(self, C):
+        """Least-squares fit of ``P~ u`` under the model with coefficients ``C``."""
+        V = self.basis.Q @ C.T
+        vv = np.einsum("ij,ij->i", V, V)
+        coef = np.einsum("ij,ij->i", V, self.U) / np.maximum(vv, self.eps2)
+        return self.least_squares(V * coef[:, None])
+
+    def least_squares(self, T):
+        """Coefficients of the (weighted) least-squares fit of targets ``T``."""
+        Tw = T if self.weights is None else T * self.weights[:, None]
+        return (self.basis.Q.T @ Tw).T
+
+    def run(self, C0, max_iter, tol, lam0=None, refine=False):
+        """One LM run from coefficients ``C0``; ``refine`` adds the curvature penalty."""
+        # One BLAS thread per run: the matrices are small (d*m <= a few hundred),
+        # where OpenBLAS threads only cost -- 70x slower Cholesky when the cores
+        # are busy -- and parallelism comes from running starts side by side.
+        # It also makes the result independent of n_jobs bit for bit.
+        penalty = self.refine_penalty if refine else self.penalty
+        with one_blas_thread():
+            return self._run(C0, max_iter, tol, lam0, penalty)
+
+    def run_anchored(self, anchor, max_iter, tol):
+        """Continuation from the direct fit down to the anchor weight ``anchor``.
+
+        Each stage minimises ``E1 + mu sum_n w_n ||v_n - v_direct(x_n)||^2``
+        (in orthonormal coordinates the second term is ``mu ||C - C_direct||^2``)
+        from the previous stage's solution, with ``mu`` falling from 1 by
+        factors of sqrt(10) to ``anchor``; ``max_iter`` applies per stage.
+        """
+        direct = self.least_squares(self.U)
+        path = anchor_path(anchor)
+        C, n_iter, converged = direct, 0, True
+        with one_blas_thread():
+            for stage, mu in enumerate(path):
+                penalty, center = anchored_penalty(self.ridge, mu, direct)
+                # Intermediate stages only need to land in the right basin.
+                last = stage == len(path) - 1
+                stage_tol = tol if last else max(tol, _STAGE_TOL)
+                res = self._run(C, max_iter, stage_tol, None, penalty, center)
+                C, n_iter = res.coef, n_iter + res.n_iter
+                converged = converged and res.converged
+        res.n_iter, res.converged = n_iter, converged
+        return res
+
+    def _run(self, C0, max_iter, tol, lam0, penalty, center=None):
+        return levenberg_marquardt_e1(
+            self.basis.Q,
+            self.U,
+            C0,
+            weights=self.weights,
+            penalty=penalty,
+            center=center,
+            eps2=self.eps2,
+            max_iter=max_iter,
+            tol=tol,
+            lam0=lam0,
+        )
