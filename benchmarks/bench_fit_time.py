@@ -31,7 +31,9 @@ def measure(n_centers, n_jobs, repeats):
     data = make_planar_arm(n_trajectories=36, task_spaces=("xy",), random_state=0)
     walls, cpus = [], []
     for _ in range(repeats):
-        est = NullspaceComponentRegressor(RBFFeatures(n_centers), n_jobs=n_jobs, random_state=0)
+        est = NullspaceComponentRegressor(
+            RBFFeatures(n_centers), n_jobs=n_jobs, random_state=0
+        )
         wall, cpu = time.perf_counter(), time.process_time()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
@@ -53,7 +55,9 @@ def measure(n_centers, n_jobs, repeats):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "fit_time.md"))
+    parser.add_argument(
+        "--out", default=str(Path(__file__).parent / "results" / "fit_time.md")
+    )
     args = parser.parse_args(argv)
     rows = [measure(m, j, args.repeats) for m in (36, 100) for j in (1, 2)]
     lines = [

@@ -82,8 +82,7 @@ from scipy.optimize import least_squares
 from sklearn.exceptions import ConvergenceWarning
 from threadpoolctl import threadpool_limits
 
-from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
-from sklearn_nullspace import _lm
+from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures, _lm
 from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
 from sklearn_nullspace.datasets import make_planar_arm
 
@@ -106,7 +105,9 @@ def make_problem(n, n_centers):
     )
     X, U = data.X[:n], np.ascontiguousarray(data.U[:n])
     rng = np.random.default_rng(0)
-    fit_on = X if n <= KMEANS_SAMPLES else X[rng.choice(n, KMEANS_SAMPLES, replace=False)]
+    fit_on = (
+        X if n <= KMEANS_SAMPLES else X[rng.choice(n, KMEANS_SAMPLES, replace=False)]
+    )
     rbf = RBFFeatures(n_centers, random_state=0).fit(fit_on)
     basis = Orthonormal(rbf.transform(X), rcond=RCOND, overwrite_features=True)
     Q = basis.Q
@@ -244,8 +245,19 @@ def measure_point(n, n_centers, args, fd_iters):
 
     # (c) floor
     t_floor = floor_time(n, p)
-    rows.append(dict(base, method="floor", time_s=t_floor, n_iter=1, time_per_iter_s=t_floor,
-                     e1=np.nan, converged=True, extrapolated=False, note="one dsyrk"))
+    rows.append(
+        dict(
+            base,
+            method="floor",
+            time_s=t_floor,
+            n_iter=1,
+            time_per_iter_s=t_floor,
+            e1=np.nan,
+            converged=True,
+            extrapolated=False,
+            note="one dsyrk",
+        )
+    )
 
     # ours: probe, then the full run if it fits the budget
     t_probe, res = run_ours(Q, U, C0, eps2, PROBE_ITER)
@@ -260,9 +272,19 @@ def measure_point(n, n_centers, args, fd_iters):
     budget_stop = max_iter < args.max_iter and not res.converged
     note = f"budget: max_iter={max_iter}" if budget_stop else res.message
     ours_iter = res.n_iter
-    rows.append(dict(base, method="ours", time_s=t_ours, n_iter=ours_iter,
-                     time_per_iter_s=t_ours / max(ours_iter, 1), e1=res.e1,
-                     converged=res.converged, extrapolated=False, note=note))
+    rows.append(
+        dict(
+            base,
+            method="ours",
+            time_s=t_ours,
+            n_iter=ours_iter,
+            time_per_iter_s=t_ours / max(ours_iter, 1),
+            e1=res.e1,
+            converged=res.converged,
+            extrapolated=False,
+            note=note,
+        )
+    )
 
     # (b) per-sample loop: same iterations as ours (the same LM, up to round-off)
     n_loop = min(n, LOOP_SAMPLES)
@@ -270,22 +292,55 @@ def measure_point(n, n_centers, args, fd_iters):
     loop_per_iter = t_probe / max(res_b.n_iter, 1) * n / n_loop
     if target or loop_per_iter * ours_iter <= args.budget:
         t_loop, res_b = run_loop(Q, U, C0, eps2, max_iter)
-        rows.append(dict(base, method="loop", time_s=t_loop, n_iter=res_b.n_iter,
-                         time_per_iter_s=t_loop / max(res_b.n_iter, 1), e1=res_b.e1,
-                         converged=res_b.converged, extrapolated=False, note=res_b.message))
+        rows.append(
+            dict(
+                base,
+                method="loop",
+                time_s=t_loop,
+                n_iter=res_b.n_iter,
+                time_per_iter_s=t_loop / max(res_b.n_iter, 1),
+                e1=res_b.e1,
+                converged=res_b.converged,
+                extrapolated=False,
+                note=res_b.message,
+            )
+        )
     else:
-        scaled = f", probed on {n_loop} samples, scaled x{n / n_loop:g}" if n_loop < n else ""
-        rows.append(dict(base, method="loop", time_s=loop_per_iter * ours_iter,
-                         n_iter=ours_iter, time_per_iter_s=loop_per_iter, e1=np.nan,
-                         converged=False, extrapolated=True,
-                         note=f"1 iteration measured{scaled}; time = per iteration x ours' "
-                              "iterations"))
+        scaled = (
+            f", probed on {n_loop} samples, scaled x{n / n_loop:g}"
+            if n_loop < n
+            else ""
+        )
+        rows.append(
+            dict(
+                base,
+                method="loop",
+                time_s=loop_per_iter * ours_iter,
+                n_iter=ours_iter,
+                time_per_iter_s=loop_per_iter,
+                e1=np.nan,
+                converged=False,
+                extrapolated=True,
+                note=f"1 iteration measured{scaled}; time = per iteration x ours' "
+                "iterations",
+            )
+        )
 
     # (a) finite-difference LM (MINPACK)
     if n * p * 8 > FD_MAX_BYTES:
-        rows.append(dict(base, method="fd_lm", time_s=np.nan, n_iter=0, time_per_iter_s=np.nan,
-                         e1=np.nan, converged=False, extrapolated=False,
-                         note="not run: MINPACK's Jacobian > 0.5 GB"))
+        rows.append(
+            dict(
+                base,
+                method="fd_lm",
+                time_s=np.nan,
+                n_iter=0,
+                time_per_iter_s=np.nan,
+                e1=np.nan,
+                converged=False,
+                extrapolated=False,
+                note="not run: MINPACK's Jacobian > 0.5 GB",
+            )
+        )
         return rows
     t_probe, it_probe, _, _ = run_fd(Q, U, C0, eps2, 1)
     fd_per_iter = t_probe / it_probe
@@ -295,15 +350,34 @@ def measure_point(n, n_centers, args, fd_iters):
     if target or fd_per_iter * expected_iter <= args.budget:
         t_fd, it_fd, e1_fd, ok = run_fd(Q, U, C0, eps2)
         fd_iters[n_centers] = it_fd
-        rows.append(dict(base, method="fd_lm", time_s=t_fd, n_iter=it_fd,
-                         time_per_iter_s=t_fd / it_fd, e1=e1_fd, converged=ok,
-                         extrapolated=False, note="MINPACK lmdif, default tolerances"))
+        rows.append(
+            dict(
+                base,
+                method="fd_lm",
+                time_s=t_fd,
+                n_iter=it_fd,
+                time_per_iter_s=t_fd / it_fd,
+                e1=e1_fd,
+                converged=ok,
+                extrapolated=False,
+                note="MINPACK lmdif, default tolerances",
+            )
+        )
     else:
         source = "ours' iterations"
-        rows.append(dict(base, method="fd_lm", time_s=fd_per_iter * expected_iter,
-                         n_iter=expected_iter, time_per_iter_s=fd_per_iter, e1=np.nan,
-                         converged=False, extrapolated=True,
-                         note=f"{it_probe} iterations measured; time = per iteration x {source}"))
+        rows.append(
+            dict(
+                base,
+                method="fd_lm",
+                time_s=fd_per_iter * expected_iter,
+                n_iter=expected_iter,
+                time_per_iter_s=fd_per_iter,
+                e1=np.nan,
+                converged=False,
+                extrapolated=True,
+                note=f"{it_probe} iterations measured; time = per iteration x {source}",
+            )
+        )
     return rows
 
 
@@ -311,17 +385,22 @@ def measure_point(n, n_centers, args, fd_iters):
 
 
 def default_fit(n):
-    data = make_planar_arm(n_trajectories=math.ceil(n / 40), task_spaces=("xy",),
-                           random_state=0)
+    data = make_planar_arm(
+        n_trajectories=math.ceil(n / 40), task_spaces=("xy",), random_state=0
+    )
     X, U = data.X[:n], data.U[:n]
     est = NullspaceComponentRegressor(random_state=0)
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         est.fit(X, U)
-    return {"n": n, "time_s": time.perf_counter() - t, "n_iter": int(est.n_iter_[0]),
-            "converged": bool(est.converged_[0]),
-            "normalised_e1": float(est.training_error_[0])}
+    return {
+        "n": n,
+        "time_s": time.perf_counter() - t,
+        "n_iter": int(est.n_iter_[0]),
+        "converged": bool(est.converged_[0]),
+        "normalised_e1": float(est.training_error_[0]),
+    }
 
 
 # ------------------------------------------------------------------------- memory
@@ -329,12 +408,14 @@ def default_fit(n):
 
 def memory_child(n, n_centers, max_iter):
     """The whole fit whose peak memory the parent measures."""
-    data = make_planar_arm(n_trajectories=math.ceil(n / 40), task_spaces=("xy",),
-                           random_state=0)
+    data = make_planar_arm(
+        n_trajectories=math.ceil(n / 40), task_spaces=("xy",), random_state=0
+    )
     X, U = data.X[:n], data.U[:n]
     del data
-    est = NullspaceComponentRegressor(RBFFeatures(n_centers), max_iter=max_iter,
-                                      random_state=0)
+    est = NullspaceComponentRegressor(
+        RBFFeatures(n_centers), max_iter=max_iter, random_state=0
+    )
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -344,12 +425,26 @@ def memory_child(n, n_centers, max_iter):
 
 def measure_memory(n, n_centers, max_iter):
     """Peak resident memory (MB) of the whole fit, in a child process."""
-    cmd = [sys.executable, __file__, "--memory-child", str(n), str(n_centers), str(max_iter)]
-    time_bin = shutil.which("time") or ("/usr/bin/time" if os.path.exists("/usr/bin/time")
-                                        else None)
+    cmd = [
+        sys.executable,
+        __file__,
+        "--memory-child",
+        str(n),
+        str(n_centers),
+        str(max_iter),
+    ]
+    time_bin = shutil.which("time") or (
+        "/usr/bin/time" if os.path.exists("/usr/bin/time") else None
+    )
     if time_bin is not None:
-        out = subprocess.run([time_bin, "-v", *cmd], capture_output=True, text=True, check=True)
-        kb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", out.stderr).group(1))
+        out = subprocess.run(
+            [time_bin, "-v", *cmd], capture_output=True, text=True, check=True
+        )
+        kb = int(
+            re.search(r"Maximum resident set size \(kbytes\): (\d+)", out.stderr).group(
+                1
+            )
+        )
         how = "/usr/bin/time -v"
     else:
         import resource
@@ -358,8 +453,14 @@ def measure_memory(n, n_centers, max_iter):
         kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
         how = "resource.getrusage(RUSAGE_CHILDREN)"
     fit_s = float(re.search(r"fit_seconds=([\d.]+)", out.stdout).group(1))
-    return {"n": n, "M": n_centers, "max_iter": max_iter, "peak_rss_mb": kb / 1024,
-            "fit_s": fit_s, "how": how}
+    return {
+        "n": n,
+        "M": n_centers,
+        "max_iter": max_iter,
+        "peak_rss_mb": kb / 1024,
+        "fit_s": fit_s,
+        "how": how,
+    }
 
 
 # ------------------------------------------------------------------------ reports
@@ -405,8 +506,12 @@ def report(df, defaults, memory, args, command):
         r = {row.method: row for row in g.itertuples()}
         o, fl, a, b = r["ours"], r["floor"], r["fd_lm"], r["loop"]
         e1 = lambda x: "-" if not np.isfinite(x) else f"{x:.3e}"  # noqa: E731
-        ratio = lambda x: "-" if not np.isfinite(x.time_s) else (  # noqa: E731
-            ("~" if x.extrapolated else "") + f"{x.time_s / o.time_s:.1f}x")
+        ratio = lambda x: (
+            "-"
+            if not np.isfinite(x.time_s)
+            # noqa: E731
+            else (("~" if x.extrapolated else "") + f"{x.time_s / o.time_s:.1f}x")
+        )
         lines.append(
             f"| {n:,} | {m} | {o.n_params} | {fmt_time(o.time_s)} | {o.n_iter} "
             f"| {fmt_time(o.time_per_iter_s)} | {fmt_time(fl.time_s)} "
@@ -417,9 +522,15 @@ def report(df, defaults, memory, args, command):
         )
     budget_rows = df[(df.method == "ours") & df.note.str.startswith("budget")]
     if len(budget_rows):
-        lines += ["", "Ours was stopped by the time budget at: " + ", ".join(
-            f"n={r.n:.0e} M={r.M} ({r.n_iter} iterations)" for r in budget_rows.itertuples())
-            + "."]
+        lines += [
+            "",
+            "Ours was stopped by the time budget at: "
+            + ", ".join(
+                f"n={r.n:.0e} M={r.M} ({r.n_iter} iterations)"
+                for r in budget_rows.itertuples()
+            )
+            + ".",
+        ]
 
     lines += ["", "## Targets", ""]
     checks = []
@@ -427,7 +538,10 @@ def report(df, defaults, memory, args, command):
     if len(t):
         r = {row.method: row for row in t.itertuples()}
         o = r["ours"]
-        for key, name, need in [("fd_lm", "(a) FD-LM", 10), ("loop", "(b) per-sample loop", 50)]:
+        for key, name, need in [
+            ("fd_lm", "(a) FD-LM", 10),
+            ("loop", "(b) per-sample loop", 50),
+        ]:
             x = r[key]
             speed = x.time_s / o.time_s
             same = np.isfinite(x.e1) and o.e1 <= x.e1 * (1 + 1e-6)
@@ -495,8 +609,10 @@ def report(df, defaults, memory, args, command):
             "|---|---|---|---|---|",
         ]
         for r in defaults.itertuples():
-            lines.append(f"| {r.n:.0e} | {fmt_time(r.time_s)} | {r.n_iter} | {r.converged} "
-                         f"| {r.normalised_e1:.3e} |")
+            lines.append(
+                f"| {r.n:.0e} | {fmt_time(r.time_s)} | {r.n_iter} | {r.converged} "
+                f"| {r.normalised_e1:.3e} |"
+            )
     if memory is not None:
         lines += [
             "",
@@ -508,7 +624,12 @@ def report(df, defaults, memory, args, command):
             f"(Python, numpy, scipy and scikit-learn included), fit {memory['fit_s']:.0f} s. "
             f"The n x M feature matrix alone is {memory['n'] * memory['M'] * 8 / 2**20:.0f} MB.",
         ]
-    lines += ["", "## Profile (before the changes of this benchmark's commit series)", "", PROFILE]
+    lines += [
+        "",
+        "## Profile (before the changes of this benchmark's commit series)",
+        "",
+        PROFILE,
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -546,11 +667,17 @@ def plot(df, path):
     ms = sorted(df.M.unique())
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     styles = {"ours": "o-", "floor": "--", "fd_lm": "s-", "loop": "^-"}
-    labels = {"ours": "ours", "floor": "floor: one J^T J", "fd_lm": "(a) FD-LM (MINPACK)",
-              "loop": "(b) per-sample loop"}
+    labels = {
+        "ours": "ours",
+        "floor": "floor: one J^T J",
+        "fd_lm": "(a) FD-LM (MINPACK)",
+        "loop": "(b) per-sample loop",
+    }
     colours = dict(zip(ms, ["C0", "C1", "C2", "C3"]))
-    for ax, col, title in [(axes[0], "time_per_iter_s", "time per LM iteration"),
-                           (axes[1], "time_s", "fit time (same start)")]:
+    for ax, col, title in [
+        (axes[0], "time_per_iter_s", "time per LM iteration"),
+        (axes[1], "time_s", "fit time (same start)"),
+    ]:
         for m in ms:
             for method in ["ours", "floor", "fd_lm", "loop"]:
                 if method == "floor" and col == "time_s":
@@ -559,9 +686,15 @@ def plot(df, path):
                 g = g[np.isfinite(g[col])]
                 if not len(g):
                     continue
-                ax.plot(g.n, g[col], styles[method], color=colours[m], ms=4,
-                        alpha=1.0 if method == "ours" else 0.6,
-                        label=f"{labels[method]}, M={m}")
+                ax.plot(
+                    g.n,
+                    g[col],
+                    styles[method],
+                    color=colours[m],
+                    ms=4,
+                    alpha=1.0 if method == "ours" else 0.6,
+                    label=f"{labels[method]}, M={m}",
+                )
                 ext = g[g.extrapolated]
                 ax.plot(ext.n, ext[col], "x", color="k", ms=6)
         ax.set_xscale("log")
@@ -578,41 +711,65 @@ def plot(df, path):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+",
-                        default=[1000, 1440, 10_000, 100_000, 1_000_000])
+    parser.add_argument(
+        "--sizes", type=int, nargs="+", default=[1000, 1440, 10_000, 100_000, 1_000_000]
+    )
     parser.add_argument("--centers", type=int, nargs="+", default=[36, 100, 300])
     parser.add_argument("--max-iter", type=int, default=2000)
-    parser.add_argument("--budget", type=float, default=60.0,
-                        help="seconds per baseline and grid point before extrapolating")
-    parser.add_argument("--ours-budget", type=float, default=1200.0,
-                        help="seconds of our LM per grid point (a run cut by it is a lower bound)")
-    parser.add_argument("--default-sizes", type=int, nargs="*",
-                        default=[10_000, 100_000, 1_000_000])
-    parser.add_argument("--memory-n", type=int, default=1_000_000,
-                        help="samples of the peak-memory run (0: skip)")
+    parser.add_argument(
+        "--budget",
+        type=float,
+        default=60.0,
+        help="seconds per baseline and grid point before extrapolating",
+    )
+    parser.add_argument(
+        "--ours-budget",
+        type=float,
+        default=1200.0,
+        help="seconds of our LM per grid point (a run cut by it is a lower bound)",
+    )
+    parser.add_argument(
+        "--default-sizes", type=int, nargs="*", default=[10_000, 100_000, 1_000_000]
+    )
+    parser.add_argument(
+        "--memory-n",
+        type=int,
+        default=1_000_000,
+        help="samples of the peak-memory run (0: skip)",
+    )
     parser.add_argument("--memory-centers", type=int, default=100)
     parser.add_argument("--memory-iter", type=int, default=3)
     parser.add_argument("--out-dir", default=str(DEFAULT_OUT))
-    parser.add_argument("--report-only", action="store_true",
-                        help="rebuild the md and png from the CSVs in --out-dir")
-    parser.add_argument("--memory-only", action="store_true",
-                        help="measure the peak memory again, then rebuild the reports from "
-                             "the CSVs in --out-dir")
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="rebuild the md and png from the CSVs in --out-dir",
+    )
+    parser.add_argument(
+        "--memory-only",
+        action="store_true",
+        help="measure the peak memory again, then rebuild the reports from "
+        "the CSVs in --out-dir",
+    )
     parser.add_argument("--memory-child", type=int, nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.memory_child:
         memory_child(*args.memory_child)
         return None
     command = "python benchmarks/bench_step1.py " + " ".join(
-        argv if argv is not None else sys.argv[1:])
+        argv if argv is not None else sys.argv[1:]
+    )
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if args.memory_only:
         memory = measure_memory(args.memory_n, args.memory_centers, args.memory_iter)
         pd.DataFrame([memory]).to_csv(out / "step1_scale_memory.csv", index=False)
     if args.report_only or args.memory_only:
-        what = ("peak memory measured again and tables and plot rebuilt from the CSVs"
-                if args.memory_only else "tables and plot rebuilt from its CSVs")
+        what = (
+            "peak memory measured again and tables and plot rebuilt from the CSVs"
+            if args.memory_only
+            else "tables and plot rebuilt from its CSVs"
+        )
         command = f"python benchmarks/bench_step1.py` (measurements); {what} by `{command.strip()}"
         return write_reports(out, *load_results(out), args, command)
 
@@ -655,8 +812,11 @@ def extrapolate_fd(df):
         it = int(ours.loc[(df.at[i, "n"], df.at[i, "M"])])
         df.at[i, "n_iter"] = it
         df.at[i, "time_s"] = df.at[i, "time_per_iter_s"] * it
-        df.at[i, "note"] = re.sub(r"time = per iteration x .*", "time = per iteration x ours' "
-                                  "iterations", df.at[i, "note"])
+        df.at[i, "note"] = re.sub(
+            r"time = per iteration x .*",
+            "time = per iteration x ours' iterations",
+            df.at[i, "note"],
+        )
     return df
 
 

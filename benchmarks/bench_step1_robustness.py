@@ -62,8 +62,8 @@ from sklearn.base import clone
 from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
-from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
 from sklearn_nullspace._e1 import E1Problem
+from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
 from sklearn_nullspace._penalties import curvature_gram
 from sklearn_nullspace.datasets import make_planar_arm, make_toy
 from sklearn_nullspace.metrics import nullspace_error, projection_error
@@ -81,7 +81,10 @@ DEFAULT_OUT = Path(__file__).resolve().parent / "results"
 
 KINDS = {
     # name: (first seed, description)
-    "toy_linear": (1000, "make_toy(policy='linear'), 2 groups, RBFFeatures(36, centers='grid')"),
+    "toy_linear": (
+        1000,
+        "make_toy(policy='linear'), 2 groups, RBFFeatures(36, centers='grid')",
+    ),
     "toy_sinusoidal": (
         2000,
         "make_toy(policy='sinusoidal'), 2 groups, RBFFeatures(36, centers='grid')",
@@ -136,9 +139,13 @@ ALIASES = {
 def make_problem(kind, seed):
     """Data and (unfitted) basis of one random problem."""
     if kind == "toy_linear":
-        return make_toy(policy="linear", random_state=seed), RBFFeatures(36, centers="grid")
+        return make_toy(policy="linear", random_state=seed), RBFFeatures(
+            36, centers="grid"
+        )
     if kind == "toy_sinusoidal":
-        return make_toy(policy="sinusoidal", random_state=seed), RBFFeatures(36, centers="grid")
+        return make_toy(policy="sinusoidal", random_state=seed), RBFFeatures(
+            36, centers="grid"
+        )
     if kind == "planar_arm":
         return make_planar_arm(random_state=seed), RBFFeatures(36, random_state=seed)
     if kind == "planar_arm_short":
@@ -150,7 +157,9 @@ def make_problem(kind, seed):
 def _flipped(V, ns):
     """Fraction of samples whose prediction points away from the true ns."""
     big = np.linalg.norm(ns, axis=1) > 1e-6 * np.linalg.norm(ns, axis=1).max()
-    return float(np.mean(np.einsum("ij,ij->i", V[big], ns[big]) < 0)) if big.any() else 0.0
+    return (
+        float(np.mean(np.einsum("ij,ij->i", V[big], ns[big]) < 0)) if big.any() else 0.0
+    )
 
 
 def _error_shares(ns, V, trajectory, step):
@@ -186,8 +195,13 @@ def _group_row(U, ns, V, n_iter, converged, trajectory, step):
 
 def _run_estimator(data, basis, seed, init, n_restarts, smoothing):
     est = NullspaceComponentRegressor(
-        basis, init=init, n_restarts=n_restarts, smoothing=smoothing, max_iter=MAX_ITER,
-        n_jobs=1, random_state=seed,
+        basis,
+        init=init,
+        n_restarts=n_restarts,
+        smoothing=smoothing,
+        max_iter=MAX_ITER,
+        n_jobs=1,
+        random_state=seed,
     )
     start, cpu = time.perf_counter(), time.process_time()
     est.fit(data.X, data.U, groups=data.groups)
@@ -196,8 +210,15 @@ def _run_estimator(data, basis, seed, init, n_restarts, smoothing):
     for g, label in enumerate(est.groups_):
         mask = data.groups == label
         V = est.predict(data.X[mask], groups=data.groups[mask])
-        row = _group_row(data.U[mask], data.ns[mask], V, est.n_iter_[g], est.converged_[g],
-                         data.trajectory[mask], data.step[mask])
+        row = _group_row(
+            data.U[mask],
+            data.ns[mask],
+            V,
+            est.n_iter_[g],
+            est.converged_[g],
+            data.trajectory[mask],
+            data.step[mask],
+        )
         # the estimator's own training E1 is the same quantity
         row["e1"] = float(est.training_error_[g])
         rows.append((label, row))
@@ -225,8 +246,20 @@ def _run_direct_lm(data, basis, config):
         else:
             res = levenberg_marquardt_e1(Q, U, C0, eps2=eps2, max_iter=MAX_ITER)
             C, n_iter, converged = res.coef, res.n_iter, res.converged
-        rows.append((label, _group_row(U, ns, Q @ C.T, n_iter, converged,
-                                       data.trajectory[mask], data.step[mask])))
+        rows.append(
+            (
+                label,
+                _group_row(
+                    U,
+                    ns,
+                    Q @ C.T,
+                    n_iter,
+                    converged,
+                    data.trajectory[mask],
+                    data.step[mask],
+                ),
+            )
+        )
     elapsed = (time.perf_counter() - start, time.process_time() - cpu)
     return rows, elapsed
 
@@ -252,7 +285,12 @@ def optimum_e1(data, basis, smoothing_levels):
         for smoothing in smoothing_levels:
             # A copy: the subproblem orthonormalises its features in place.
             sub = E1Problem(
-                features.copy(), U, None, 0.0, RCOND, smoothing,
+                features.copy(),
+                U,
+                None,
+                0.0,
+                RCOND,
+                smoothing,
                 lambda ortho: curvature_gram(fitted.transform, X, ortho),
             )
             res = sub.run(sub.least_squares(ns), MAX_ITER, 1e-10)
@@ -283,12 +321,16 @@ def run_problem(kind, index, configs):
         for config in configs:
             if config in ESTIMATOR_CONFIGS:
                 init, n_restarts, smoothing = ESTIMATOR_CONFIGS[config]
-                rows, elapsed = _run_estimator(data, basis, seed, init, n_restarts, smoothing)
+                rows, elapsed = _run_estimator(
+                    data, basis, seed, init, n_restarts, smoothing
+                )
             else:
                 rows, elapsed = _run_direct_lm(data, basis, config)
             for label, row in rows:
                 smoothing = _smoothing_of(config)
-                row["e1_optimum"] = np.nan if smoothing is None else optimum[label, smoothing]
+                row["e1_optimum"] = (
+                    np.nan if smoothing is None else optimum[label, smoothing]
+                )
                 out.append(
                     dict(
                         kind=kind,
@@ -330,7 +372,9 @@ def summarise(df):
                 mean_flipped=float(g.flipped.mean()),
                 median_late_share=float(g.late_error_share.median()),
                 median_top3_share=float(g.top3_trajectory_error_share.median()),
-                n_at_optimum=int((ratio <= AT_OPTIMUM).sum()) if ratio.notna().all() else -1,
+                n_at_optimum=int((ratio <= AT_OPTIMUM).sum())
+                if ratio.notna().all()
+                else -1,
                 max_ratio=float(ratio.max()) if ratio.notna().all() else np.nan,
                 _order=order.get(config, len(order)),
             )
@@ -400,7 +444,9 @@ def extra_table(summary, kind):
             optimum = "n/a | n/a"
         else:
             share = 100 * r.n_at_optimum / r.n_groups
-            optimum = f"{r.n_at_optimum}/{r.n_groups} ({share:.0f} %) | {r.max_ratio:.3g}"
+            optimum = (
+                f"{r.n_at_optimum}/{r.n_groups} ({share:.0f} %) | {r.max_ratio:.3g}"
+            )
         lines.append(
             f"| {r.config} | {optimum} | {r.not_converged}/{r.n_groups} "
             f"| {r.mean_flipped:.2e} | {r.median_late_share:.2f} | {r.median_top3_share:.2f} |"
@@ -433,12 +479,18 @@ def package_version():
     root = Path(__file__).resolve().parents[1]
     try:
         sha = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
-            text=True, check=True,
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "sklearn_nullspace"], cwd=root,
-            capture_output=True, text=True, check=True,
+            ["git", "status", "--porcelain", "--", "sklearn_nullspace"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -454,7 +506,9 @@ def machine_info():
     )
 
 
-def write_report(df, summary, out_dir, *, command, n_problems, n_jobs, wall_time, source):
+def write_report(
+    df, summary, out_dir, *, command, n_problems, n_jobs, wall_time, source
+):
     parts = [
         "# Step 1 robustness benchmark",
         "",
@@ -497,7 +551,8 @@ def write_report(df, summary, out_dir, *, command, n_problems, n_jobs, wall_time
         parts += [
             f"## {kind}",
             "",
-            KINDS[kind][1] + f"; seeds {KINDS[kind][0]}..{KINDS[kind][0] + n_problems - 1}.",
+            KINDS[kind][1]
+            + f"; seeds {KINDS[kind][0]}..{KINDS[kind][0] + n_problems - 1}.",
             "",
             markdown_table(summary, kind),
             "",
@@ -515,7 +570,9 @@ def write_report(df, summary, out_dir, *, command, n_problems, n_jobs, wall_time
     return text
 
 
-def main(n_problems=20, configs=None, kinds=None, out_dir=DEFAULT_OUT, n_jobs=2, command=None):
+def main(
+    n_problems=20, configs=None, kinds=None, out_dir=DEFAULT_OUT, n_jobs=2, command=None
+):
     """Run the benchmark and write the CSV and the markdown report.
 
     Parameters
@@ -543,17 +600,27 @@ def main(n_problems=20, configs=None, kinds=None, out_dir=DEFAULT_OUT, n_jobs=2,
     if unknown:
         raise ValueError(f"unknown configuration(s) {unknown}; valid: {list(ALIASES)}.")
     kinds = list(KINDS) if kinds is None else list(kinds)
-    command = command or f"main(n_problems={n_problems}, configs={configs}, kinds={kinds})"
+    command = (
+        command or f"main(n_problems={n_problems}, configs={configs}, kinds={kinds})"
+    )
     source = package_version()
     tasks = [(kind, i) for kind in kinds for i in range(n_problems)]
     start = time.perf_counter()
-    results = Parallel(n_jobs=n_jobs)(delayed(run_problem)(k, i, configs) for k, i in tasks)
+    results = Parallel(n_jobs=n_jobs)(
+        delayed(run_problem)(k, i, configs) for k, i in tasks
+    )
     wall_time = time.perf_counter() - start
     df = pd.DataFrame([row for rows in results for row in rows])
     summary = summarise(df)
     text = write_report(
-        df, summary, out_dir, command=command, n_problems=n_problems, n_jobs=n_jobs,
-        wall_time=wall_time, source=source,
+        df,
+        summary,
+        out_dir,
+        command=command,
+        n_problems=n_problems,
+        n_jobs=n_jobs,
+        wall_time=wall_time,
+        source=source,
     )
     return df, summary, text
 
@@ -561,19 +628,26 @@ def main(n_problems=20, configs=None, kinds=None, out_dir=DEFAULT_OUT, n_jobs=2,
 def _parse(argv):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--n-problems", type=int, default=20, help="problems per kind")
-    p.add_argument("--configs", nargs="*", default=None, help=f"subset of {list(ALIASES)}")
+    p.add_argument(
+        "--configs", nargs="*", default=None, help=f"subset of {list(ALIASES)}"
+    )
     p.add_argument("--kinds", nargs="*", default=None, help=f"subset of {list(KINDS)}")
     p.add_argument("--out-dir", default=str(DEFAULT_OUT))
-    p.add_argument("--n-jobs", type=int, default=2, help="worker processes over problems")
+    p.add_argument(
+        "--n-jobs", type=int, default=2, help="worker processes over problems"
+    )
     return p.parse_args(argv)
 
 
 if __name__ == "__main__":
     args = _parse(sys.argv[1:])
-    cmd = "python " + " ".join(
-        [os.path.relpath(__file__)] + [a for a in sys.argv[1:]]
-    )
+    cmd = "python " + " ".join([os.path.relpath(__file__)] + [a for a in sys.argv[1:]])
     _, _, report = main(
-        args.n_problems, args.configs, args.kinds, args.out_dir, args.n_jobs, command=cmd
+        args.n_problems,
+        args.configs,
+        args.kinds,
+        args.out_dir,
+        args.n_jobs,
+        command=cmd,
     )
     print(report)

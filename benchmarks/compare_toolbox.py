@@ -38,7 +38,11 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GridSearchCV, GroupKFold
 from threadpoolctl import threadpool_limits
 
-from sklearn_nullspace import ConstraintConsistentPolicy, NullspaceComponentRegressor, RBFFeatures
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+)
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -57,10 +61,20 @@ FILES = {"linear": "data_linear.csv", "sinusoid": "data_sinusoid.csv"}
 # MATLAB code under GNU Octave 7.3, one start from the direct fit, median of 3
 # runs on a 2-core machine; errors normalised with ddof=1 variances.
 TOOLBOX = {
-    "linear": {"step1_s": 13.8, "step2_s": 1.29, "E_ns": 2.39e-2, "nUPE": 6.11e-2,
-               "nCPE": 1.14e-3},
-    "sinusoid": {"step1_s": 11.4, "step2_s": 1.24, "E_ns": 8.48e-2, "nUPE": 0.340,
-                 "nCPE": 4.52e-2},
+    "linear": {
+        "step1_s": 13.8,
+        "step2_s": 1.29,
+        "E_ns": 2.39e-2,
+        "nUPE": 6.11e-2,
+        "nCPE": 1.14e-3,
+    },
+    "sinusoid": {
+        "step1_s": 11.4,
+        "step2_s": 1.24,
+        "E_ns": 8.48e-2,
+        "nUPE": 0.340,
+        "nCPE": 4.52e-2,
+    },
 }
 # The issue's targets: errors >= 10x lower, step 1 >= 100x faster than Octave.
 ERROR_TARGET, SPEED_TARGET = 10.0, 100.0
@@ -151,8 +165,12 @@ def evaluate(data, *, step1_params=None, cv_alpha=False, repeats=3, seed=0):
     """
     tr, te = ~data["test"], data["test"]
     X, U, g = data["X"][tr], data["U"][tr], data["groups"][tr]
-    step1 = NullspaceComponentRegressor(RBFFeatures(36, centers="grid"), n_jobs=1,
-                                        random_state=seed, **(step1_params or {}))
+    step1 = NullspaceComponentRegressor(
+        RBFFeatures(36, centers="grid"),
+        n_jobs=1,
+        random_state=seed,
+        **(step1_params or {}),
+    )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         t1, step1 = _median_time(lambda: step1.fit(X, U, g), repeats)
@@ -162,7 +180,9 @@ def evaluate(data, *, step1_params=None, cv_alpha=False, repeats=3, seed=0):
         # Trajectory-wise CV of the ground-truth-free consistency score.
         search = GridSearchCV(
             ConstraintConsistentPolicy(RBFFeatures(100, centers="grid")),
-            {"alpha": list(CV_ALPHAS)}, cv=GroupKFold(5), refit=False,
+            {"alpha": list(CV_ALPHAS)},
+            cv=GroupKFold(5),
+            refit=False,
         ).fit(X, V, groups=data["trajectory"][tr])
         alpha = search.best_params_["alpha"]
     step2 = ConstraintConsistentPolicy(RBFFeatures(100, centers="grid"), alpha=alpha)
@@ -171,11 +191,14 @@ def evaluate(data, *, step1_params=None, cv_alpha=False, repeats=3, seed=0):
 
     Xt, gt = data["X"][te], data["groups"][te]
     ns_pred, pi_pred = step1.predict(Xt, gt), step2.predict(Xt)
-    row = {"step1_s": t1, "step2_s": t2,
-           "E_ns": nullspace_error(data["ns"][te], ns_pred),
-           "nUPE": unconstrained_policy_error(data["pi"][te], pi_pred),
-           "nCPE": constrained_policy_error(data["pi"][te], pi_pred, data["N"][te]),
-           "step2_alpha": alpha}
+    row = {
+        "step1_s": t1,
+        "step2_s": t2,
+        "E_ns": nullspace_error(data["ns"][te], ns_pred),
+        "nUPE": unconstrained_policy_error(data["pi"][te], pi_pred),
+        "nCPE": constrained_policy_error(data["pi"][te], pi_pred, data["N"][te]),
+        "step2_alpha": alpha,
+    }
     for k in np.unique(gt):
         m = gt == k
         row[f"E_ns_g{k}"] = nullspace_error(data["ns"][te][m], ns_pred[m])
@@ -184,7 +207,8 @@ def evaluate(data, *, step1_params=None, cv_alpha=False, repeats=3, seed=0):
         row[f"train_E1_g{k}"] = e
         row[f"lm_iter_g{k}"] = int(it)
     row["lm_iteration_limit_warnings"] = sum(
-        issubclass(w.category, ConvergenceWarning) for w in caught)
+        issubclass(w.category, ConvergenceWarning) for w in caught
+    )
     return row
 
 
@@ -208,8 +232,10 @@ def oracle_step2(data, alpha):
     tr, te = ~data["test"], data["test"]
     step2 = ConstraintConsistentPolicy(RBFFeatures(100, centers="grid"), alpha=alpha)
     pi = step2.fit(data["X"][tr], data["ns"][tr]).predict(data["X"][te])
-    return (unconstrained_policy_error(data["pi"][te], pi),
-            constrained_policy_error(data["pi"][te], pi, data["N"][te]))
+    return (
+        unconstrained_policy_error(data["pi"][te], pi),
+        constrained_policy_error(data["pi"][te], pi, data["N"][te]),
+    )
 
 
 def _n_starts():
@@ -248,21 +274,30 @@ def compare(reference=None, out="benchmarks/results", repeats=3, variants=True):
         settings = [("ours, default", {}, False)]
         if variants:
             settings.append(("ours, step-2 ridge by CV", {}, True))
-            settings += [(f"ours, step 1 {v}", p, False)
-                         for v, p in STEP1_VARIANTS.items() if p]
+            settings += [
+                (f"ours, step 1 {v}", p, False) for v, p in STEP1_VARIANTS.items() if p
+            ]
         for label, params, cv in settings:
             row = evaluate(data, step1_params=params, cv_alpha=cv, repeats=repeats)
-            row["oracle_nUPE"], row["oracle_nCPE"] = oracle_step2(data, row["step2_alpha"])
+            row["oracle_nUPE"], row["oracle_nCPE"] = oracle_step2(
+                data, row["step2_alpha"]
+            )
             tb = TOOLBOX[policy]
-            row = {"policy": policy, "variant": label, **row,
-                   "toolbox_step1_s": tb["step1_s"], "toolbox_step2_s": tb["step2_s"],
-                   "toolbox_E_ns": tb["E_ns"], "toolbox_nUPE": tb["nUPE"],
-                   "toolbox_nCPE": tb["nCPE"],
-                   "step1_speedup": _ratio(tb["step1_s"], row["step1_s"]),
-                   "step2_speedup": _ratio(tb["step2_s"], row["step2_s"]),
-                   "E_ns_ratio": _ratio(tb["E_ns"], row["E_ns"]),
-                   "nUPE_ratio": _ratio(tb["nUPE"], row["nUPE"]),
-                   "nCPE_ratio": _ratio(tb["nCPE"], row["nCPE"])}
+            row = {
+                "policy": policy,
+                "variant": label,
+                **row,
+                "toolbox_step1_s": tb["step1_s"],
+                "toolbox_step2_s": tb["step2_s"],
+                "toolbox_E_ns": tb["E_ns"],
+                "toolbox_nUPE": tb["nUPE"],
+                "toolbox_nCPE": tb["nCPE"],
+                "step1_speedup": _ratio(tb["step1_s"], row["step1_s"]),
+                "step2_speedup": _ratio(tb["step2_s"], row["step2_s"]),
+                "E_ns_ratio": _ratio(tb["E_ns"], row["E_ns"]),
+                "nUPE_ratio": _ratio(tb["nUPE"], row["nUPE"]),
+                "nCPE_ratio": _ratio(tb["nCPE"], row["nCPE"]),
+            }
             rows.append(row)
     csv_path = os.path.join(out, "toolbox_comparison.csv")
     pd.DataFrame(rows).to_csv(csv_path, index=False)
@@ -289,9 +324,11 @@ def _markdown(rows, repeats):
     ]
     for policy in FILES:
         tb = TOOLBOX[policy]
-        lines.append(f"| {policy} | toolbox (Octave) | {tb['step1_s']:.1f} s "
-                     f"| {tb['step2_s']:.2f} s | {tb['E_ns']:.2e} | {tb['nUPE']:.2e} "
-                     f"| {tb['nCPE']:.2e} | 1 | 1 | 1 | 1 |")
+        lines.append(
+            f"| {policy} | toolbox (Octave) | {tb['step1_s']:.1f} s "
+            f"| {tb['step2_s']:.2f} s | {tb['E_ns']:.2e} | {tb['nUPE']:.2e} "
+            f"| {tb['nCPE']:.2e} | 1 | 1 | 1 | 1 |"
+        )
         for r in (r for r in rows if r["policy"] == policy):
             lines.append(
                 f"| {policy} | {r['variant']} | {r['step1_s']:.3f} s | {r['step2_s']:.3f} s "
@@ -305,30 +342,52 @@ def _markdown(rows, repeats):
             ("E_ns", r["E_ns_ratio"] >= ERROR_TARGET, f"{r['E_ns_ratio']:.3g}x"),
             ("nUPE", r["nUPE_ratio"] >= ERROR_TARGET, f"{r['nUPE_ratio']:.3g}x"),
             ("nCPE", r["nCPE_ratio"] >= ERROR_TARGET, f"{r['nCPE_ratio']:.3g}x"),
-            ("step-1 time", r["step1_speedup"] >= SPEED_TARGET, f"{r['step1_speedup']:.0f}x"),
+            (
+                "step-1 time",
+                r["step1_speedup"] >= SPEED_TARGET,
+                f"{r['step1_speedup']:.0f}x",
+            ),
         ]
-        lines.append(f"- {r['policy']}: " + ", ".join(
-            f"{name} {val} ({'met' if ok else 'MISSED'})" for name, ok, val in checks))
+        lines.append(
+            f"- {r['policy']}: "
+            + ", ".join(
+                f"{name} {val} ({'met' if ok else 'MISSED'})"
+                for name, ok, val in checks
+            )
+        )
     lines += ["", "## What limits us where a target is missed", ""]
     lines += _findings(rows) or ["- no target missed"]
-    lines += ["", "## Per group (test E_ns, test E1, training E1, LM iterations)", "",
-              "| policy | variant | E_ns g1 | E_ns g2 | E1 g1 | E1 g2 | train E1 g1 "
-              "| train E1 g2 | LM iter g1 | LM iter g2 | step-2 alpha |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Per group (test E_ns, test E1, training E1, LM iterations)",
+        "",
+        "| policy | variant | E_ns g1 | E_ns g2 | E1 g1 | E1 g2 | train E1 g1 "
+        "| train E1 g2 | LM iter g1 | LM iter g2 | step-2 alpha |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         lines.append(
             f"| {r['policy']} | {r['variant']} | {r['E_ns_g1']:.2e} | {r['E_ns_g2']:.2e} "
             f"| {r['E1_g1']:.2e} | {r['E1_g2']:.2e} | {r['train_E1_g1']:.2e} "
             f"| {r['train_E1_g2']:.2e} | {r['lm_iter_g1']} | {r['lm_iter_g2']} "
-            f"| {r['step2_alpha']:g} |")
-    lines += ["", "## Step 2 alone, fed the true nullspace components (diagnostic)", "",
-              "Same step-2 settings and ridge as the row; uses ground truth, selects "
-              "nothing.", "",
-              "| policy | variant | step-2 alpha | nUPE | nCPE |", "|---|---|---|---|---|"]
+            f"| {r['step2_alpha']:g} |"
+        )
+    lines += [
+        "",
+        "## Step 2 alone, fed the true nullspace components (diagnostic)",
+        "",
+        "Same step-2 settings and ridge as the row; uses ground truth, selects "
+        "nothing.",
+        "",
+        "| policy | variant | step-2 alpha | nUPE | nCPE |",
+        "|---|---|---|---|---|",
+    ]
     for r in rows:
         if r["variant"] in ("ours, default", "ours, step-2 ridge by CV"):
-            lines.append(f"| {r['policy']} | {r['variant']} | {r['step2_alpha']:g} "
-                         f"| {r['oracle_nUPE']:.2e} | {r['oracle_nCPE']:.2e} |")
+            lines.append(
+                f"| {r['policy']} | {r['variant']} | {r['step2_alpha']:g} "
+                f"| {r['oracle_nUPE']:.2e} | {r['oracle_nCPE']:.2e} |"
+            )
     lines += [
         "",
         "## Notes",
@@ -366,37 +425,49 @@ def _findings(rows):
         sel = {r["variant"]: r for r in rows if r["policy"] == policy}
         d = sel["ours, default"]
         if d["step1_speedup"] < SPEED_TARGET:
-            text = (f"- {policy}, step-1 time: {d['step1_s']:.3f} s "
-                    f"({d['step1_speedup']:.0f}x) with the default {_n_starts()} starts "
-                    "per group "
-                    f"(LM iterations of the kept starts {d['lm_iter_g1']} / {d['lm_iter_g2']}).")
+            text = (
+                f"- {policy}, step-1 time: {d['step1_s']:.3f} s "
+                f"({d['step1_speedup']:.0f}x) with the default {_n_starts()} starts "
+                "per group "
+                f"(LM iterations of the kept starts {d['lm_iter_g1']} / {d['lm_iter_g2']})."
+            )
             one = sel.get("ours, step 1 one start (differences)")
             if one is not None:
-                text += (f" A single local-differences start per group takes "
-                         f"{one['step1_s']:.3f} s ({one['step1_speedup']:.0f}x) and reaches "
-                         f"E_ns {one['E_ns']:.2e} (default {d['E_ns']:.2e}): the time goes "
-                         "into screening starts that this data set does not need.")
+                text += (
+                    f" A single local-differences start per group takes "
+                    f"{one['step1_s']:.3f} s ({one['step1_speedup']:.0f}x) and reaches "
+                    f"E_ns {one['E_ns']:.2e} (default {d['E_ns']:.2e}): the time goes "
+                    "into screening starts that this data set does not need."
+                )
             direct = sel.get("ours, step 1 one start (direct, as toolbox)")
             if direct is not None:
-                text += (f" One start from the direct fit (the toolbox's protocol): "
-                         f"{direct['step1_s']:.3f} s, E_ns {direct['E_ns']:.2e}.")
+                text += (
+                    f" One start from the direct fit (the toolbox's protocol): "
+                    f"{direct['step1_s']:.3f} s, E_ns {direct['E_ns']:.2e}."
+                )
             out.append(text)
         for metric in ("E_ns", "nUPE", "nCPE"):
             if d[f"{metric}_ratio"] >= ERROR_TARGET:
                 continue
-            text = (f"- {policy}, {metric}: {d[metric]:.2e} vs the toolbox's "
-                    f"{TOOLBOX[policy][metric]:.2e} ({d[metric + '_ratio']:.3g}x). Step 1 "
-                    f"is not the cause: test E_ns per group {d['E_ns_g1']:.1e} / "
-                    f"{d['E_ns_g2']:.1e}, test E1 {d['E1_g1']:.1e} / {d['E1_g2']:.1e}.")
+            text = (
+                f"- {policy}, {metric}: {d[metric]:.2e} vs the toolbox's "
+                f"{TOOLBOX[policy][metric]:.2e} ({d[metric + '_ratio']:.3g}x). Step 1 "
+                f"is not the cause: test E_ns per group {d['E_ns_g1']:.1e} / "
+                f"{d['E_ns_g2']:.1e}, test E1 {d['E1_g1']:.1e} / {d['E1_g2']:.1e}."
+            )
             if metric != "E_ns":
-                text += (f" Step 2 alone, fed the true ns, gives {metric} "
-                         f"{d['oracle_' + metric]:.2e} with the default ridge "
-                         f"alpha = {d['step2_alpha']:g}: the ridge biases the 100-RBF fit.")
+                text += (
+                    f" Step 2 alone, fed the true ns, gives {metric} "
+                    f"{d['oracle_' + metric]:.2e} with the default ridge "
+                    f"alpha = {d['step2_alpha']:g}: the ridge biases the 100-RBF fit."
+                )
                 cv = sel.get("ours, step-2 ridge by CV")
                 if cv is not None:
-                    text += (f" With the ridge chosen by CV (alpha = {cv['step2_alpha']:g}) "
-                             f"{metric} is {cv[metric]:.2e} ({cv[metric + '_ratio']:.3g}x the "
-                             f"toolbox; true-ns step 2: {cv['oracle_' + metric]:.2e}).")
+                    text += (
+                        f" With the ridge chosen by CV (alpha = {cv['step2_alpha']:g}) "
+                        f"{metric} is {cv[metric]:.2e} ({cv[metric + '_ratio']:.3g}x the "
+                        f"toolbox; true-ns step 2: {cv['oracle_' + metric]:.2e})."
+                    )
             out.append(text)
     return out
 

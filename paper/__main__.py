@@ -23,8 +23,9 @@ from paper import EXPERIMENTS
 _KUKA_RUNS = ("select", "models", "sweep", "protocol", "ensemble", "compare")
 
 
-def reproduce(experiment, *, n_trials=None, n_jobs=2, out=None, master_seed=0,
-              nullspace_fits=None):
+def reproduce(
+    experiment, *, n_trials=None, n_jobs=2, out=None, master_seed=0, nullspace_fits=None
+):
     """Run one of :data:`paper.EXPERIMENTS` and print the files it wrote.
 
     Parameters
@@ -86,31 +87,57 @@ def kuka_run(run, *, policies=None, n_jobs=2, out=None):
 
 def main(argv=None):
     """Entry point of ``python -m paper``."""
-    parser = argparse.ArgumentParser(prog="python -m paper", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m paper",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     p_rep = sub.add_parser("reproduce", help="reproduce one of the paper's experiments")
     p_rep.add_argument("experiment", choices=list(EXPERIMENTS), help="which experiment")
-    p_rep.add_argument("--trials", type=int, default=None,
-                       help="trials per setting of the tables (paper: 50; kuka 20)")
-    p_rep.add_argument("--n-jobs", type=int, default=2, help="joblib workers over trials")
+    p_rep.add_argument(
+        "--trials",
+        type=int,
+        default=None,
+        help="trials per setting of the tables (paper: 50; kuka 20)",
+    )
+    p_rep.add_argument(
+        "--n-jobs", type=int, default=2, help="joblib workers over trials"
+    )
     p_rep.add_argument("--out", default=None, help="output directory (paper/results)")
     p_rep.add_argument("--seed", type=int, default=0, help="master seed")
-    p_rep.add_argument("--nullspace-fits", type=int, default=None,
-                       help="kuka: step-1 fits given to step 2 (default 1, the paper's)")
+    p_rep.add_argument(
+        "--nullspace-fits",
+        type=int,
+        default=None,
+        help="kuka: step-1 fits given to step 2 (default 1, the paper's)",
+    )
     p_kuka = sub.add_parser("kuka", help="the KUKA development runs behind the tables")
-    p_kuka.add_argument("run", choices=_KUKA_RUNS, help="which run (see the description)")
-    p_kuka.add_argument("--p", type=float, nargs="+", default=None,
-                        help="policies of select and models (default: all three)")
+    p_kuka.add_argument(
+        "run", choices=_KUKA_RUNS, help="which run (see the description)"
+    )
+    p_kuka.add_argument(
+        "--p",
+        type=float,
+        nargs="+",
+        default=None,
+        help="policies of select and models (default: all three)",
+    )
     p_kuka.add_argument("--n-jobs", type=int, default=2)
     p_kuka.add_argument("--out", default=None, help="output directory (paper/results)")
     args = parser.parse_args(argv)
     if args.command == "reproduce":
-        return reproduce(args.experiment, n_trials=args.trials, n_jobs=args.n_jobs,
-                         out=args.out, master_seed=args.seed,
-                         nullspace_fits=args.nullspace_fits)
-    for path in _flatten(kuka_run(args.run, policies=args.p, n_jobs=args.n_jobs,
-                                  out=args.out)):
+        return reproduce(
+            args.experiment,
+            n_trials=args.trials,
+            n_jobs=args.n_jobs,
+            out=args.out,
+            master_seed=args.seed,
+            nullspace_fits=args.nullspace_fits,
+        )
+    for path in _flatten(
+        kuka_run(args.run, policies=args.p, n_jobs=args.n_jobs, out=args.out)
+    ):
         print(path)
     return 0
 

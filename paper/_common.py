@@ -36,7 +36,10 @@ def commit_stamp():
     try:
         out = subprocess.run(
             ["git", "describe", "--always", "--dirty", "--abbrev=12"],
-            cwd=here, capture_output=True, text=True, check=True,
+            cwd=here,
+            capture_output=True,
+            text=True,
+            check=True,
         )
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -136,7 +139,9 @@ def write_markdown(path, lines):
 def save_figure(fig, path):
     """Save a matplotlib figure as PNG with the commit in its metadata."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120, metadata={"Source": f"sklearn-nullspace {commit_stamp()}"})
+    fig.savefig(
+        path, dpi=120, metadata={"Source": f"sklearn-nullspace {commit_stamp()}"}
+    )
     return path
 
 

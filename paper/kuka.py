@@ -109,14 +109,6 @@ from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GroupShuffleSplit
 
-from sklearn_nullspace import (
-    ConstraintConsistentPolicy,
-    LocalLinearRegressor,
-    NullspaceComponentRegressor,
-    RBFFeatures,
-    TwoStepNullspaceLearner,
-)
-from sklearn_nullspace.datasets import LWR_DEFAULT_POSTURE, make_kuka_lwr
 from paper._common import (
     RESULTS_DIR,
     mean_sd,
@@ -128,6 +120,14 @@ from paper._common import (
     write_csv,
     write_markdown,
 )
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    LocalLinearRegressor,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+)
+from sklearn_nullspace.datasets import LWR_DEFAULT_POSTURE, make_kuka_lwr
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -158,8 +158,12 @@ __all__ = [
 
 POLICIES = (2.0, 1.8, 1.5)
 TASK_SPACES = ("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
-SPACE_NAMES = {"xyz": "x-y-z", "xy_thetax": "x-y-theta_x", "xz_thetax": "x-z-theta_x",
-               "yz_thetax": "y-z-theta_x"}
+SPACE_NAMES = {
+    "xyz": "x-y-z",
+    "xy_thetax": "x-y-theta_x",
+    "xz_thetax": "x-z-theta_x",
+    "yz_thetax": "y-z-theta_x",
+}
 METHOD_NAMES = {
     "direct": "Direct",
     "novel": "Novel (ours)",
@@ -174,28 +178,40 @@ STEP1_RBFS = 50
 # Towell, Howard & Vijayakumar, IROS 2010, Table VI (E_ns; mean ± s.d. over
 # 20 trials), copied from the paper.
 PAPER_TABLE_VI = {
-    2.0: {"xyz": {"novel": (0.175, 0.021), "direct": (0.400, 0.083)},
-          "xy_thetax": {"novel": (0.313, 0.022), "direct": (0.457, 0.048)},
-          "xz_thetax": {"novel": (0.318, 0.037), "direct": (0.467, 0.059)},
-          "yz_thetax": {"novel": (0.133, 0.023), "direct": (0.263, 0.048)}},
-    1.8: {"xyz": {"novel": (0.200, 0.020), "direct": (0.361, 0.069)},
-          "xy_thetax": {"novel": (0.317, 0.021), "direct": (0.426, 0.040)},
-          "xz_thetax": {"novel": (0.322, 0.030), "direct": (0.422, 0.049)},
-          "yz_thetax": {"novel": (0.161, 0.020), "direct": (0.250, 0.040)}},
-    1.5: {"xyz": {"novel": (0.294, 0.013), "direct": (0.381, 0.048)},
-          "xy_thetax": {"novel": (0.393, 0.022), "direct": (0.452, 0.033)},
-          "xz_thetax": {"novel": (0.422, 0.030), "direct": (0.448, 0.035)},
-          "yz_thetax": {"novel": (0.318, 0.021), "direct": (0.352, 0.031)}},
+    2.0: {
+        "xyz": {"novel": (0.175, 0.021), "direct": (0.400, 0.083)},
+        "xy_thetax": {"novel": (0.313, 0.022), "direct": (0.457, 0.048)},
+        "xz_thetax": {"novel": (0.318, 0.037), "direct": (0.467, 0.059)},
+        "yz_thetax": {"novel": (0.133, 0.023), "direct": (0.263, 0.048)},
+    },
+    1.8: {
+        "xyz": {"novel": (0.200, 0.020), "direct": (0.361, 0.069)},
+        "xy_thetax": {"novel": (0.317, 0.021), "direct": (0.426, 0.040)},
+        "xz_thetax": {"novel": (0.322, 0.030), "direct": (0.422, 0.049)},
+        "yz_thetax": {"novel": (0.161, 0.020), "direct": (0.250, 0.040)},
+    },
+    1.5: {
+        "xyz": {"novel": (0.294, 0.013), "direct": (0.381, 0.048)},
+        "xy_thetax": {"novel": (0.393, 0.022), "direct": (0.452, 0.033)},
+        "xz_thetax": {"novel": (0.422, 0.030), "direct": (0.448, 0.035)},
+        "yz_thetax": {"novel": (0.318, 0.021), "direct": (0.352, 0.031)},
+    },
 }
 
 # Same paper, Table VII (both steps; mean ± s.d. over 20 trials).
 PAPER_TABLE_VII = {
-    2.0: {"novel": {"nUPE": (0.732, 0.049), "nCPE": (0.097, 0.024)},
-          "direct": {"nUPE": (1.008, 0.027), "nCPE": (0.090, 0.007)}},
-    1.8: {"novel": {"nUPE": (0.755, 0.038), "nCPE": (0.091, 0.018)},
-          "direct": {"nUPE": (1.001, 0.024), "nCPE": (0.087, 0.005)}},
-    1.5: {"novel": {"nUPE": (0.870, 0.043), "nCPE": (0.097, 0.009)},
-          "direct": {"nUPE": (1.006, 0.019), "nCPE": (0.093, 0.003)}},
+    2.0: {
+        "novel": {"nUPE": (0.732, 0.049), "nCPE": (0.097, 0.024)},
+        "direct": {"nUPE": (1.008, 0.027), "nCPE": (0.090, 0.007)},
+    },
+    1.8: {
+        "novel": {"nUPE": (0.755, 0.038), "nCPE": (0.091, 0.018)},
+        "direct": {"nUPE": (1.001, 0.024), "nCPE": (0.087, 0.005)},
+    },
+    1.5: {
+        "novel": {"nUPE": (0.870, 0.043), "nCPE": (0.097, 0.009)},
+        "direct": {"nUPE": (1.006, 0.019), "nCPE": (0.093, 0.003)},
+    },
 }
 
 
@@ -219,8 +235,9 @@ def split_trajectories(data, seed, test_size=0.1):
     for space in np.unique(data.groups):
         rows = data.groups == space
         ids = np.unique(data.trajectory[rows])
-        split = GroupShuffleSplit(n_splits=1, test_size=max(1, round(test_size * len(ids))),
-                                  random_state=seed)
+        split = GroupShuffleSplit(
+            n_splits=1, test_size=max(1, round(test_size * len(ids))), random_state=seed
+        )
         _, held = next(split.split(ids, groups=ids))
         test |= rows & np.isin(data.trajectory, ids[held])
     return np.flatnonzero(~test), np.flatnonzero(test)
@@ -260,15 +277,24 @@ def make_learner(seed, anchor=ANCHORS[2.0], n_nullspace_fits=1):
     learner : TwoStepNullspaceLearner
     """
     return TwoStepNullspaceLearner(
-        NullspaceComponentRegressor(RBFFeatures(STEP1_RBFS), anchor=anchor, n_jobs=1,
-                                    random_state=seed),
+        NullspaceComponentRegressor(
+            RBFFeatures(STEP1_RBFS), anchor=anchor, n_jobs=1, random_state=seed
+        ),
         ConstraintConsistentPolicy(model="local_linear", sigma2=SIGMA2),
         n_nullspace_fits=n_nullspace_fits,
     )
 
 
-def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
-                   alpha=ALPHA, n_nullspace_fits=1):
+def evaluate_trial(
+    seed,
+    p,
+    *,
+    n_trajectories=250,
+    n_steps=40,
+    anchor=None,
+    alpha=ALPHA,
+    n_nullspace_fits=1,
+):
     """One trial: draw the data, split by trajectory, fit every method, score.
 
     Parameters
@@ -306,8 +332,10 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
         for space in TASK_SPACES:
             m = gt == space
             row[f"E_ns_{space}"] = nullspace_error(ns_t[m], ns_pred[m])
-        row.update(nUPE=unconstrained_policy_error(pi_t, pi_pred),
-                   nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
+        row.update(
+            nUPE=unconstrained_policy_error(pi_t, pi_pred),
+            nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
+        )
         return row
 
     rows = []
@@ -323,9 +351,11 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
         learner = make_learner(seed, anchor, n_nullspace_fits).fit(X, U, groups)
         seconds = time.perf_counter() - start
     step1 = learner.nullspace_
-    row = scores(dict(base, method="novel", anchor=anchor, n_nullspace_fits=n_nullspace_fits),
-                 learner.predict_nullspace(Xt, gt),
-                 learner.predict(Xt))
+    row = scores(
+        dict(base, method="novel", anchor=anchor, n_nullspace_fits=n_nullspace_fits),
+        learner.predict_nullspace(Xt, gt),
+        learner.predict(Xt),
+    )
     row.update(policy_alpha=float(np.mean(learner.policy_.alpha_)), fit_seconds=seconds)
     for g, it, ok in zip(step1.groups_, step1.n_iter_, step1.converged_):
         row.update({f"n_iter_{g}": int(it), f"converged_{g}": bool(ok)})
@@ -334,8 +364,15 @@ def evaluate_trial(seed, p, *, n_trajectories=250, n_steps=40, anchor=None,
     return rows
 
 
-def run_tables(n_trials=20, *, n_jobs=2, master_seed=0, policies=POLICIES, progress=True,
-               **trial_kw):
+def run_tables(
+    n_trials=20,
+    *,
+    n_jobs=2,
+    master_seed=0,
+    policies=POLICIES,
+    progress=True,
+    **trial_kw,
+):
     """Tables VI and VII: ``n_trials`` trials per policy.
 
     Parameters
@@ -360,8 +397,9 @@ def run_tables(n_trials=20, *, n_jobs=2, master_seed=0, policies=POLICIES, progr
     """
     seeds = trial_seeds(master_seed, n_trials, stream=0)
     tasks = [dict(seed=s, p=p, **trial_kw) for p in policies for s in seeds]
-    results = run_parallel(evaluate_trial, tasks, n_jobs=n_jobs, desc="kuka tables",
-                           progress=progress)
+    results = run_parallel(
+        evaluate_trial, tasks, n_jobs=n_jobs, desc="kuka tables", progress=progress
+    )
     rows = []
     for k, res in enumerate(results):
         rows += [dict(trial=k % n_trials, **row) for row in res]
@@ -369,7 +407,9 @@ def run_tables(n_trials=20, *, n_jobs=2, master_seed=0, policies=POLICIES, progr
 
 
 def _values(rows, p, method, key):
-    return np.array([r[key] for r in rows if r["p"] == p and r["method"] == method], float)
+    return np.array(
+        [r[key] for r in rows if r["p"] == p and r["method"] == method], float
+    )
 
 
 def _worse(ours, paper):
@@ -402,12 +442,21 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     """
     policies = sorted({r["p"] for r in rows}, reverse=True)
     methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in rows)]
-    anchors = ", ".join(f"{r['anchor']:g} (p={r['p']:g})" for r in rows
-                        if r["method"] == "novel" and r["trial"] == 0)
+    anchors = ", ".join(
+        f"{r['anchor']:g} (p={r['p']:g})"
+        for r in rows
+        if r["method"] == "novel" and r["trial"] == 0
+    )
     gain = rows[0]["alpha_policy_gain"]
     fits = max(r.get("n_nullspace_fits", 1) for r in rows)
-    stacked = (f", {fits} step-1 fits stacked for step 2 (`--nullspace-fits {fits}`; "
-               "E_ns is the first fit's)") if fits > 1 else ""
+    stacked = (
+        (
+            f", {fits} step-1 fits stacked for step 2 (`--nullspace-fits {fits}`; "
+            "E_ns is the first fit's)"
+        )
+        if fits > 1
+        else ""
+    )
     lines = [
         "# 7-DOF KUKA LWR-III experiment (paper section IV-C): Tables VI and VII",
         "",
@@ -421,24 +470,36 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     ]
     if wall_seconds is not None:
         lines.append(f"\nWall time: {wall_seconds:.0f} s.")
-    lines += ["", "## Table VI: normalised error in the nullspace component, E_ns", "",
-              "| Policy | Constraint | Method | E_ns (ours) | E_ns median | E_ns (paper) |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Table VI: normalised error in the nullspace component, E_ns",
+        "",
+        "| Policy | Constraint | Method | E_ns (ours) | E_ns median | E_ns (paper) |",
+        "|---|---|---|---|---|---|",
+    ]
     misses = []
     for p in policies:
         for space in TASK_SPACES:
             for method in ("novel", "direct"):
                 v = _values(rows, p, method, f"E_ns_{space}")
                 paper = PAPER_TABLE_VI.get(p, {}).get(space, {}).get(method)
-                lines.append(f"| p={p} | {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | "
-                             f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
-                             f"{paper_cell(paper, '{:.3f}')} |")
+                lines.append(
+                    f"| p={p} | {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | "
+                    f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
+                    f"{paper_cell(paper, '{:.3f}')} |"
+                )
                 if method == "novel" and paper and _worse(v, paper):
-                    misses.append(f"Table VI, p={p}, {SPACE_NAMES[space]}: {_worse(v, paper)}")
-    lines += ["", "## Table VII: normalised error in the policy (both steps)", "",
-              "| Policy | Method | nUPE (ours) | nUPE median | nUPE (paper) | "
-              "nCPE (ours) | nCPE median | nCPE (paper) |",
-              "|---|---|---|---|---|---|---|---|"]
+                    misses.append(
+                        f"Table VI, p={p}, {SPACE_NAMES[space]}: {_worse(v, paper)}"
+                    )
+    lines += [
+        "",
+        "## Table VII: normalised error in the policy (both steps)",
+        "",
+        "| Policy | Method | nUPE (ours) | nUPE median | nUPE (paper) | "
+        "nCPE (ours) | nCPE median | nCPE (paper) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for p in policies:
         for method in methods:
             cells = []
@@ -447,29 +508,47 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
                 paper_method = "novel" if method.startswith("novel") else method
                 paper = PAPER_TABLE_VII.get(p, {}).get(paper_method, {}).get(key)
                 shown = paper if method in ("novel", "direct") else None
-                cells.append(f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
-                             f"{paper_cell(shown, '{:.3f}')}")
+                cells.append(
+                    f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
+                    f"{paper_cell(shown, '{:.3f}')}"
+                )
                 if method == "novel" and paper and _worse(v, paper):
                     misses.append(f"Table VII, p={p}, {key}: {_worse(v, paper)}")
-            lines.append(f"| p={p} | {METHOD_NAMES[method]} | " + " | ".join(cells) + " |")
+            lines.append(
+                f"| p={p} | {METHOD_NAMES[method]} | " + " | ".join(cells) + " |"
+            )
     lines += ["", "## Cells where ours is worse than the paper (mean or s.d.)", ""]
     lines += [f"- {m}" for m in misses] or ["- none"]
     beaten = []
     for p in policies:
         for key in [f"E_ns_{s}" for s in TASK_SPACES] + ["nUPE", "nCPE"]:
-            if _values(rows, p, "novel", key).mean() >= _values(rows, p, "direct", key).mean():
+            if (
+                _values(rows, p, "novel", key).mean()
+                >= _values(rows, p, "direct", key).mean()
+            ):
                 beaten.append(f"p={p} {key}")
     lines += ["", "## Rows where Direct beats ours (mean)", ""]
     lines += [f"- {b}" for b in beaten] or ["- none"]
-    fit = {m: np.mean([r["fit_seconds"] for r in rows if r["method"] == m]) for m in methods}
+    fit = {
+        m: np.mean([r["fit_seconds"] for r in rows if r["method"] == m])
+        for m in methods
+    }
     lines += ["", "## Mean fit time per trial", ""]
     lines += [f"- {METHOD_NAMES[m]}: {fit[m]:.1f} s" for m in methods]
     write_markdown(path, lines)
     return path
 
 
-def run(n_trials=20, *, n_jobs=2, out=RESULTS_DIR, master_seed=0,
-        policies=POLICIES, progress=True, **trial_kw):
+def run(
+    n_trials=20,
+    *,
+    n_jobs=2,
+    out=RESULTS_DIR,
+    master_seed=0,
+    policies=POLICIES,
+    progress=True,
+    **trial_kw,
+):
     """Run the KUKA reproduction and write its files into ``out``.
 
     Parameters
@@ -497,10 +576,18 @@ def run(n_trials=20, *, n_jobs=2, out=RESULTS_DIR, master_seed=0,
     """
     os.makedirs(out, exist_ok=True)
     start = time.perf_counter()
-    rows = run_tables(n_trials, n_jobs=n_jobs, master_seed=master_seed, policies=policies,
-                      progress=progress, **trial_kw)
-    paths = {"trials_csv": os.path.join(out, "kuka_trials.csv"),
-             "tables_md": os.path.join(out, "kuka_tables.md")}
+    rows = run_tables(
+        n_trials,
+        n_jobs=n_jobs,
+        master_seed=master_seed,
+        policies=policies,
+        progress=progress,
+        **trial_kw,
+    )
+    paths = {
+        "trials_csv": os.path.join(out, "kuka_trials.csv"),
+        "tables_md": os.path.join(out, "kuka_tables.md"),
+    }
     write_csv(paths["trials_csv"], uniform_rows(rows))
     wall = time.perf_counter() - start
     write_tables(rows, paths["tables_md"], wall_seconds=wall, n_trials=n_trials)
@@ -513,13 +600,16 @@ DEV_SEED = 0  # the development data set (not a trial seed)
 # (p = 2 down to 1e-4, the others 0.03 ... 0.001), kept so that the runs
 # compare, and extended to reach a factor 3-10 below each pick, so that the
 # pick is the score's maximum, not the grid's edge.
-SELECTION_ANCHORS = {2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001, 3e-5),
-                     1.8: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001),
-                     1.5: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001)}
+SELECTION_ANCHORS = {
+    2.0: (0.01, 0.003, 0.001, 0.0003, 0.0001, 3e-5),
+    1.8: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001),
+    1.5: (0.03, 0.01, 0.003, 0.001, 0.0003, 0.0001),
+}
 
 
-def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
-                         n_trajectories=250, out=RESULTS_DIR, n_jobs=2):
+def run_anchor_selection(
+    anchors=None, *, p=2.0, seed=DEV_SEED, n_trajectories=250, out=RESULTS_DIR, n_jobs=2
+):
     """Choose step 1's anchor by the ground-truth-free score, on development data.
 
     ``GridSearchCV`` over ``nullspace__anchor`` with the learner's default
@@ -556,8 +646,13 @@ def run_anchor_selection(anchors=None, *, p=2.0, seed=DEV_SEED,
     anchors = SELECTION_ANCHORS[p] if anchors is None else anchors
     candidates = {f"{a:g}": {"nullspace__anchor": a} for a in anchors}
     best, seconds, table = _select_by_score(
-        candidates, make_learner(seed), p=p, seed=seed, n_trajectories=n_trajectories,
-        n_jobs=n_jobs)
+        candidates,
+        make_learner(seed),
+        p=p,
+        seed=seed,
+        n_trajectories=n_trajectories,
+        n_jobs=n_jobs,
+    )
     lines = [
         "# KUKA LWR: choosing step 1's anchor by the ground-truth-free score",
         "",
@@ -585,15 +680,26 @@ def step1_model_candidates():
     task space, and the paper's locally linear models (``sigma2 = 0.25``,
     centres such that every training state has weight >= 0.7 in one).
     """
-    candidates = {f"{n} RBFs": {"nullspace__basis": RBFFeatures(n)} for n in (30, 50, 80)}
+    candidates = {
+        f"{n} RBFs": {"nullspace__basis": RBFFeatures(n)} for n in (30, 50, 80)
+    }
     candidates["locally linear, sigma2 = 0.25 (paper)"] = {
-        "nullspace__model": "local_linear", "nullspace__sigma2": SIGMA2,
-        "nullspace__basis": None}
+        "nullspace__model": "local_linear",
+        "nullspace__sigma2": SIGMA2,
+        "nullspace__basis": None,
+    }
     return candidates
 
 
-def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories=250,
-                        out=RESULTS_DIR, n_jobs=2):
+def run_model_selection(
+    p=2.0,
+    *,
+    candidates=None,
+    seed=DEV_SEED,
+    n_trajectories=250,
+    out=RESULTS_DIR,
+    n_jobs=2,
+):
     """Compare step-1 models by the ground-truth-free score, on development data.
 
     The same search as :func:`run_anchor_selection`, over the models of
@@ -625,8 +731,15 @@ def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories
     """
     candidates = step1_model_candidates() if candidates is None else candidates
     best, seconds, table = _select_by_score(
-        candidates, make_learner(seed, ANCHORS[p]), p=p, seed=seed,
-        n_trajectories=n_trajectories, n_jobs=n_jobs, column="step-1 model", timed=True)
+        candidates,
+        make_learner(seed, ANCHORS[p]),
+        p=p,
+        seed=seed,
+        n_trajectories=n_trajectories,
+        n_jobs=n_jobs,
+        column="step-1 model",
+        timed=True,
+    )
     lines = [
         "# KUKA LWR: step 1's model by the ground-truth-free score",
         "",
@@ -647,8 +760,17 @@ def run_model_selection(p=2.0, *, candidates=None, seed=DEV_SEED, n_trajectories
     return best, path
 
 
-def _select_by_score(candidates, learner, *, p, seed, n_trajectories, n_jobs,
-                     column="anchor", timed=False):
+def _select_by_score(
+    candidates,
+    learner,
+    *,
+    p,
+    seed,
+    n_trajectories,
+    n_jobs,
+    column="anchor",
+    timed=False,
+):
     """Grid search over labelled parameter settings, with ground truth beside.
 
     ``column`` heads the labels' column; ``timed`` adds the fit time of each
@@ -665,10 +787,19 @@ def _select_by_score(candidates, learner, *, p, seed, n_trajectories, n_jobs,
     labels = list(candidates)
     grid = [{k: [v] for k, v in candidates[label].items()} for label in labels]
     start = time.perf_counter()
-    with warnings.catch_warnings(), sklearn.config_context(enable_metadata_routing=True):
+    with (
+        warnings.catch_warnings(),
+        sklearn.config_context(enable_metadata_routing=True),
+    ):
         warnings.simplefilter("ignore", ConvergenceWarning)
-        search = GridSearchCV(learner, grid, cv=GroupKFold(n_splits=len(TASK_SPACES)),
-                              refit=False, n_jobs=n_jobs, error_score="raise")
+        search = GridSearchCV(
+            learner,
+            grid,
+            cv=GroupKFold(n_splits=len(TASK_SPACES)),
+            refit=False,
+            n_jobs=n_jobs,
+            error_score="raise",
+        )
         search.fit(X, U, groups=groups)
     search_seconds = time.perf_counter() - start
     # One grid per candidate, so the results come in the candidates' order.
@@ -684,36 +815,56 @@ def _select_by_score(candidates, learner, *, p, seed, n_trajectories, n_jobs,
             seconds = time.perf_counter() - start
         ns_pred = fitted.predict_nullspace(data.X[test], gt)
         pi_pred = fitted.predict(data.X[test])
-        rows.append([nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
-                     for s in TASK_SPACES]
-                    + [unconstrained_policy_error(data.pi[test], pi_pred),
-                       constrained_policy_error(data.pi[test], pi_pred, data.N[test])]
-                    + ([seconds] if timed else []))
+        rows.append(
+            [
+                nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
+                for s in TASK_SPACES
+            ]
+            + [
+                unconstrained_policy_error(data.pi[test], pi_pred),
+                constrained_policy_error(data.pi[test], pi_pred, data.N[test]),
+            ]
+            + ([seconds] if timed else [])
+        )
     lines = [
         f"| {column} | score (mean over folds) | "
-        + " | ".join(f"E_ns {SPACE_NAMES[s]}" for s in TASK_SPACES) + " | nUPE | nCPE |"
+        + " | ".join(f"E_ns {SPACE_NAMES[s]}" for s in TASK_SPACES)
+        + " | nUPE | nCPE |"
         + (" fit time |" if timed else ""),
         "|---" * (len(TASK_SPACES) + 4 + timed) + "|",
     ]
     for label, score, row in zip(labels, scores, rows):
         mark = " (chosen)" if label == best else ""
-        cells = [f"{v:.3f}" for v in row[:len(TASK_SPACES) + 2]]
-        cells += [f"{v:.0f} s" for v in row[len(TASK_SPACES) + 2:]]
+        cells = [f"{v:.3f}" for v in row[: len(TASK_SPACES) + 2]]
+        cells += [f"{v:.0f} s" for v in row[len(TASK_SPACES) + 2 :]]
         lines.append(f"| {label}{mark} | {score:.4f} | " + " | ".join(cells) + " |")
     paper = PAPER_TABLE_VI.get(p, {})
     if paper:
-        lines.append("| paper (Novel) | | " + " | ".join(
-            f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES) + " | "
-            + " | ".join(f"{PAPER_TABLE_VII[p]['novel'][k][0]:.3f}" for k in ("nUPE", "nCPE"))
-            + " |" + (" |" if timed else ""))
+        lines.append(
+            "| paper (Novel) | | "
+            + " | ".join(f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES)
+            + " | "
+            + " | ".join(
+                f"{PAPER_TABLE_VII[p]['novel'][k][0]:.3f}" for k in ("nUPE", "nCPE")
+            )
+            + " |"
+            + (" |" if timed else "")
+        )
     return best, search_seconds, lines
 
 
 SWEEP_ANCHORS = (0.0, 0.3, 0.1, 0.03, 0.01, 0.003)
 
 
-def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajectories=250,
-                     out=RESULTS_DIR, n_jobs=2):
+def run_anchor_sweep(
+    anchors=SWEEP_ANCHORS,
+    *,
+    p=2.0,
+    seed=DEV_SEED,
+    n_trajectories=250,
+    out=RESULTS_DIR,
+    n_jobs=2,
+):
     """Step 1's E_ns per task space against the anchor weight, development data.
 
     ``anchor=0`` is the paper's objective alone (E1 from the direct start, no
@@ -747,8 +898,9 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
     def fit_one(anchor, space):
         m, mt = data.groups[train] == space, data.groups[test] == space
         kw = {"anchor": anchor} if anchor > 0 else {"init": "direct", "n_restarts": 0}
-        est = NullspaceComponentRegressor(RBFFeatures(STEP1_RBFS), n_jobs=1,
-                                          random_state=seed, **kw)
+        est = NullspaceComponentRegressor(
+            RBFFeatures(STEP1_RBFS), n_jobs=1, random_state=seed, **kw
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             start = time.perf_counter()
@@ -758,7 +910,9 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
         return nullspace_error(data.ns[test][mt], pred), seconds
 
     jobs = [(a, s) for a in anchors for s in TASK_SPACES]
-    results = dict(zip(jobs, Parallel(n_jobs=n_jobs)(delayed(fit_one)(a, s) for a, s in jobs)))
+    results = dict(
+        zip(jobs, Parallel(n_jobs=n_jobs)(delayed(fit_one)(a, s) for a, s in jobs))
+    )
     lines = [
         "# KUKA LWR: step-1 E_ns against the anchor weight (development data)",
         "",
@@ -768,7 +922,9 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
         "(the paper's objective and the authors' toolbox). Ground truth is used here "
         "to *show* the trade-off; the reproduction's trials use other seeds.",
         "",
-        "| anchor | " + " | ".join(SPACE_NAMES[s] for s in TASK_SPACES) + " | fit time (4 spaces) |",
+        "| anchor | "
+        + " | ".join(SPACE_NAMES[s] for s in TASK_SPACES)
+        + " | fit time (4 spaces) |",
         "|---" * (len(TASK_SPACES) + 2) + "|",
     ]
     for a in anchors:
@@ -777,8 +933,11 @@ def run_anchor_sweep(anchors=SWEEP_ANCHORS, *, p=2.0, seed=DEV_SEED, n_trajector
         lines.append(f"| {a:g} | " + " | ".join(cells) + f" | {seconds:.1f} s |")
     paper = PAPER_TABLE_VI.get(p, {})
     if paper:
-        lines.append("| paper (Novel) | " + " | ".join(
-            f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES) + " | |")
+        lines.append(
+            "| paper (Novel) | "
+            + " | ".join(f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES)
+            + " | |"
+        )
     path = os.path.join(out, "kuka_anchor_sweep.md")
     return write_markdown(path, lines)
 
@@ -794,9 +953,17 @@ PROTOCOL_POSTURES = {
 PROTOCOL_GAINS = (ALPHA, 0.05)
 
 
-def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5), *,
-                       oracle_policies=POLICIES, seed=DEV_SEED, n_trajectories=250,
-                       out=RESULTS_DIR, n_jobs=2):
+def run_protocol_check(
+    postures=None,
+    gains=PROTOCOL_GAINS,
+    policies=(2.0, 1.5),
+    *,
+    oracle_policies=POLICIES,
+    seed=DEV_SEED,
+    n_trajectories=250,
+    out=RESULTS_DIR,
+    n_jobs=2,
+):
     """The Direct baseline's errors under other postures and policy gains.
 
     The paper's Direct rows are a fingerprint of its protocol, which leaves
@@ -841,17 +1008,27 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     postures = PROTOCOL_POSTURES if postures is None else postures
 
     def one(posture, alpha, p):
-        data = make_kuka_lwr(n_trajectories, p=p, alpha=alpha, posture=posture,
-                             random_state=seed)
+        data = make_kuka_lwr(
+            n_trajectories, p=p, alpha=alpha, posture=posture, random_state=seed
+        )
         train, test = split_trajectories(data, seed)
         gt, pi = data.groups[test], data.pi[test]
-        ns_pred, pi_pred = direct_predictions(data.X[train], data.U[train],
-                                              data.groups[train], data.X[test], gt)
-        e_ns = np.mean([nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
-                        for s in TASK_SPACES])
+        ns_pred, pi_pred = direct_predictions(
+            data.X[train], data.U[train], data.groups[train], data.X[test], gt
+        )
+        e_ns = np.mean(
+            [
+                nullspace_error(data.ns[test][gt == s], ns_pred[gt == s])
+                for s in TASK_SPACES
+            ]
+        )
         ratio = float(np.sum(pi.mean(axis=0) ** 2) / np.sum(pi.var(axis=0)))
-        return (e_ns, unconstrained_policy_error(pi, pi_pred),
-                constrained_policy_error(pi, pi_pred, data.N[test]), ratio)
+        return (
+            e_ns,
+            unconstrained_policy_error(pi, pi_pred),
+            constrained_policy_error(pi, pi_pred, data.N[test]),
+            ratio,
+        )
 
     def step2_inputs(p):
         # The experiment's step 2 fed step 1's fit, that fit without its
@@ -862,9 +1039,14 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         learner = make_learner(seed, ANCHORS[p])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            V = learner.nullspace.fit(X, data.U[train], groups=groups).predict(X, groups=groups)
-        inputs = {"step 1's v": V, "N v": np.einsum("nij,nj->ni", N, V),
-                  "true ns": data.ns[train]}
+            V = learner.nullspace.fit(X, data.U[train], groups=groups).predict(
+                X, groups=groups
+            )
+        inputs = {
+            "step 1's v": V,
+            "N v": np.einsum("nij,nj->ni", N, V),
+            "true ns": data.ns[train],
+        }
         # How long pi's task-space part is against ns: what a tilt of v
         # towards the task space picks up in v_hat . pi.
         pi_task = data.pi[train] - data.ns[train]
@@ -873,15 +1055,23 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         for name, Y in inputs.items():
             pi_pred = learner.policy.fit(X, Y).predict(data.X[test])
             task = Y - np.einsum("nij,nj->ni", N, Y)
-            rows.append((name, lever, np.sum(task**2) / np.sum(Y**2),
-                         np.sum(Y**2) / np.sum(data.ns[train] ** 2),
-                         unconstrained_policy_error(data.pi[test], pi_pred),
-                         constrained_policy_error(data.pi[test], pi_pred, data.N[test])))
+            rows.append(
+                (
+                    name,
+                    lever,
+                    np.sum(task**2) / np.sum(Y**2),
+                    np.sum(Y**2) / np.sum(data.ns[train] ** 2),
+                    unconstrained_policy_error(data.pi[test], pi_pred),
+                    constrained_policy_error(data.pi[test], pi_pred, data.N[test]),
+                )
+            )
         return rows
 
     jobs = [(name, a, p) for name in postures for a in gains for p in policies]
     start = time.perf_counter()
-    results = Parallel(n_jobs=n_jobs)(delayed(one)(postures[n], a, p) for n, a, p in jobs)
+    results = Parallel(n_jobs=n_jobs)(
+        delayed(one)(postures[n], a, p) for n, a, p in jobs
+    )
     oracles = Parallel(n_jobs=n_jobs)(delayed(step2_inputs)(p) for p in oracle_policies)
     seconds = time.perf_counter() - start
     lines = [
@@ -898,13 +1088,17 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
         "|---|---|---|---|---|---|---|",
     ]
     for (name, a, p), (e_ns, nupe, ncpe, ratio) in zip(jobs, results):
-        lines.append(f"| {name} | {a:g} | {p:g} | {e_ns:.3f} | {nupe:.3f} | {ncpe:.3f} | "
-                     f"{ratio:.2f} |")
+        lines.append(
+            f"| {name} | {a:g} | {p:g} | {e_ns:.3f} | {nupe:.3f} | {ncpe:.3f} | "
+            f"{ratio:.2f} |"
+        )
     for p in policies:
         paper_ens = np.mean([PAPER_TABLE_VI[p][s]["direct"][0] for s in TASK_SPACES])
         vii = PAPER_TABLE_VII[p]["direct"]
-        lines.append(f"| paper | | {p:g} | {paper_ens:.3f} | {vii['nUPE'][0]:.3f} | "
-                     f"{vii['nCPE'][0]:.3f} | |")
+        lines.append(
+            f"| paper | | {p:g} | {paper_ens:.3f} | {vii['nUPE'][0]:.3f} | "
+            f"{vii['nCPE'][0]:.3f} | |"
+        )
     lines += [
         "",
         "## Where step 2's error comes from: step 2 fed three inputs (diagnostic)",
@@ -925,8 +1119,10 @@ def run_protocol_check(postures=None, gains=PROTOCOL_GAINS, policies=(2.0, 1.5),
     ]
     for p, rows in zip(oracle_policies, oracles):
         for name, lever, share, norm, nupe, ncpe in rows:
-            lines.append(f"| {p:g} | {lever:.2f} | {name} | {share:.4f} | {norm:.3f} | "
-                         f"{_beside_paper(p, nupe, ncpe)} |")
+            lines.append(
+                f"| {p:g} | {lever:.2f} | {name} | {share:.4f} | {norm:.3f} | "
+                f"{_beside_paper(p, nupe, ncpe)} |"
+            )
     path = os.path.join(out, "kuka_protocol.md")
     return write_markdown(path, lines)
 
@@ -937,8 +1133,15 @@ def _beside_paper(p, nupe, ncpe):
     return f"{nupe:.3f} | {ncpe:.3f} | {vii['nUPE'][0]:.3f} | {vii['nCPE'][0]:.3f}"
 
 
-def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajectories=250,
-                       out=RESULTS_DIR, n_jobs=2):
+def run_ensemble_check(
+    policies=POLICIES,
+    n_fits=6,
+    *,
+    seed=DEV_SEED,
+    n_trajectories=250,
+    out=RESULTS_DIR,
+    n_jobs=2,
+):
     """Step 2 fed one step-1 fit against several (``n_nullspace_fits``).
 
     On the development data of each policy, the experiment's learner with
@@ -975,38 +1178,66 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
         data = make_kuka_lwr(n_trajectories, p=p, alpha=ALPHA, random_state=seed)
         train, test = split_trajectories(data, seed)
         X, U, groups = data.X[train], data.U[train], data.groups[train]
-        learner = make_learner(seed, ANCHORS[p]).set_params(n_nullspace_fits=n_fits,
-                                                            nullspace__n_jobs=n_jobs)
+        learner = make_learner(seed, ANCHORS[p]).set_params(
+            n_nullspace_fits=n_fits, nullspace__n_jobs=n_jobs
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             learner.fit(X, U, groups)
 
         def errors(pi_pred):
-            return (unconstrained_policy_error(data.pi[test], pi_pred),
-                    constrained_policy_error(data.pi[test], pi_pred, data.N[test]))
+            return (
+                unconstrained_policy_error(data.pi[test], pi_pred),
+                constrained_policy_error(data.pi[test], pi_pred, data.N[test]),
+            )
 
         V = [step1.predict(X, groups=groups) for step1 in learner.nullspace_fits_]
         for k, (step1, Vk) in enumerate(zip(learner.nullspace_fits_, V)):
             single = clone(learner.policy).fit(X, Vk)
-            lines.append((p, f"fit {k + 1} alone (random_state={step1.random_state})",
-                          *errors(single.predict(data.X[test]))))
+            lines.append(
+                (
+                    p,
+                    f"fit {k + 1} alone (random_state={step1.random_state})",
+                    *errors(single.predict(data.X[test])),
+                )
+            )
         for k in range(2, n_fits):
-            stacked = clone(learner.policy).fit(np.concatenate([X] * k),
-                                                np.concatenate(V[:k]))
-            lines.append((p, f"fits 1-{k} stacked (n_nullspace_fits={k})",
-                          *errors(stacked.predict(data.X[test]))))
-        lines.append((p, f"fits 1-{n_fits} stacked (n_nullspace_fits={n_fits})",
-                      *errors(learner.predict(data.X[test]))))
+            stacked = clone(learner.policy).fit(
+                np.concatenate([X] * k), np.concatenate(V[:k])
+            )
+            lines.append(
+                (
+                    p,
+                    f"fits 1-{k} stacked (n_nullspace_fits={k})",
+                    *errors(stacked.predict(data.X[test])),
+                )
+            )
+        lines.append(
+            (
+                p,
+                f"fits 1-{n_fits} stacked (n_nullspace_fits={n_fits})",
+                *errors(learner.predict(data.X[test])),
+            )
+        )
         # Diagnostic (true N): how much of the fits' task-space parts they share.
         N = data.N[train]
         tasks = [Vk - np.einsum("nij,nj->ni", N, Vk) for Vk in V]
         ns2 = np.sum(data.ns[train] ** 2)
         # (0 rather than 0/0 for fits with no task-space part at all)
-        cosines = [np.sum(a * b) / max(np.sqrt(np.sum(a * a) * np.sum(b * b)),
-                                       np.finfo(float).tiny)
-                   for i, a in enumerate(tasks) for b in tasks[i + 1:]]
-        shared.append((p, [np.sum(t * t) / ns2 for t in tasks],
-                       np.sum(np.mean(tasks, axis=0) ** 2) / ns2, cosines))
+        cosines = [
+            np.sum(a * b)
+            / max(np.sqrt(np.sum(a * a) * np.sum(b * b)), np.finfo(float).tiny)
+            for i, a in enumerate(tasks)
+            for b in tasks[i + 1 :]
+        ]
+        shared.append(
+            (
+                p,
+                [np.sum(t * t) / ns2 for t in tasks],
+                np.sum(np.mean(tasks, axis=0) ** 2) / ns2,
+                cosines,
+            )
+        )
     seconds = time.perf_counter() - start
     text = [
         "# KUKA LWR: step 2 fed one step-1 fit against several stacked",
@@ -1037,15 +1268,19 @@ def run_ensemble_check(policies=POLICIES, n_fits=6, *, seed=DEV_SEED, n_trajecto
         "|---|---|---|---|---|---|---|",
     ]
     for p, energies, mean_energy, cosines in shared:
-        text.append(f"| {p:g} | {min(energies):.2e} | {max(energies):.2e} | {mean_energy:.2e} | "
-                    f"{min(cosines):.2f} | {np.mean(cosines):.2f} | {max(cosines):.2f} |")
+        text.append(
+            f"| {p:g} | {min(energies):.2e} | {max(energies):.2e} | {mean_energy:.2e} | "
+            f"{min(cosines):.2f} | {np.mean(cosines):.2f} | {max(cosines):.2f} |"
+        )
     path = os.path.join(out, "kuka_ensemble.md")
     return write_markdown(path, text)
 
 
-def compare_runs(base=os.path.join(RESULTS_DIR, "kuka_trials.csv"),
-                 other=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3", "kuka_trials.csv"),
-                 out=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3")):
+def compare_runs(
+    base=os.path.join(RESULTS_DIR, "kuka_trials.csv"),
+    other=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3", "kuka_trials.csv"),
+    out=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3"),
+):
     """Two reproduction runs side by side on the trial seeds they share.
 
     Writes ``comparison.md`` into ``out``: per policy, mean ± s.d. of the
@@ -1089,5 +1324,6 @@ def compare_runs(base=os.path.join(RESULTS_DIR, "kuka_trials.csv"),
             f"{mean_sd(novel['other'].nUPE, '{:.3f}')} | "
             f"{mean_sd(novel['base'].nCPE, '{:.3f}')} | "
             f"{mean_sd(novel['other'].nCPE, '{:.3f}')} | {direct.nCPE.mean():.3f} | "
-            f"{paper_cell(paper, '{:.3f}')} |")
+            f"{paper_cell(paper, '{:.3f}')} |"
+        )
     return write_markdown(os.path.join(out, "comparison.md"), lines)

@@ -47,15 +47,6 @@ from sklearn.linear_model import Ridge
 from sklearn.model_selection import train_test_split
 from sklearn.pipeline import make_pipeline
 
-from sklearn_nullspace import (
-    ConstraintConsistentPolicy,
-    NullspaceComponentRegressor,
-    RBFFeatures,
-    TwoStepNullspaceLearner,
-)
-from sklearn_nullspace import select_policy_alpha
-from sklearn_nullspace.control import rollout
-from sklearn_nullspace.datasets import PlanarArm, make_planar_arm
 from paper._common import (
     RESULTS_DIR,
     mean_sd,
@@ -67,6 +58,15 @@ from paper._common import (
     write_csv,
     write_markdown,
 )
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+    select_policy_alpha,
+)
+from sklearn_nullspace.control import rollout
+from sklearn_nullspace.datasets import PlanarArm, make_planar_arm
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -92,8 +92,14 @@ __all__ = [
 
 SEEN_TASK_SPACES = ("xy", "x_theta", "y_theta")
 UNSEEN_TASK_SPACES = ("x", "y", "theta")
-SPACE_NAMES = {"xy": "x, y", "x_theta": "x, theta", "y_theta": "y, theta",
-               "x": "x", "y": "y", "theta": "theta"}
+SPACE_NAMES = {
+    "xy": "x, y",
+    "x_theta": "x, theta",
+    "y_theta": "y, theta",
+    "x": "x",
+    "y": "y",
+    "theta": "theta",
+}
 METHOD_NAMES = {
     "direct": "Direct",
     "novel": "Novel (ours, paper's settings)",
@@ -147,8 +153,11 @@ FIG5_TASKS = (
     ("c/d", "theta", (np.deg2rad(45.0),), "unseen task r = theta, r* = 45 deg"),
 )
 FIG5_STEPS = 200
-FIG5_METHODS = {"true": ("True policy", "black"), "novel": ("Novel (ours)", "red"),
-                "direct": ("Direct", "blue")}
+FIG5_METHODS = {
+    "true": ("True policy", "black"),
+    "novel": ("Novel (ours)", "red"),
+    "direct": ("Direct", "blue"),
+}
 # The two-step variant drawn as ours, the first one fitted.
 FIG5_OURS = ("novel_cv", "novel", "novel_36_cv", "novel_36")
 
@@ -170,7 +179,9 @@ def make_learner(seed, step1_rbfs=N_RBF, policy_rbfs=N_RBF):
     learner : TwoStepNullspaceLearner
     """
     return TwoStepNullspaceLearner(
-        NullspaceComponentRegressor(RBFFeatures(step1_rbfs), n_jobs=1, random_state=seed),
+        NullspaceComponentRegressor(
+            RBFFeatures(step1_rbfs), n_jobs=1, random_state=seed
+        ),
         ConstraintConsistentPolicy(RBFFeatures(policy_rbfs), random_state=seed),
     )
 
@@ -194,11 +205,20 @@ def _space_metrics(row, ns_true, U, ns_pred, groups):
 
 def _unseen_metrics(row, model, unseen):
     for space, data in unseen.items():
-        row[f"nCPE_{space}"] = constrained_policy_error(data.pi, model.predict(data.X), data.N)
+        row[f"nCPE_{space}"] = constrained_policy_error(
+            data.pi, model.predict(data.X), data.N
+        )
 
 
-def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories=40,
-                   n_steps=40, return_models=False):
+def evaluate_trial(
+    seed,
+    *,
+    n_rbf=N_RBF,
+    variants=NOVEL_VARIANTS,
+    n_trajectories=40,
+    n_steps=40,
+    return_models=False,
+):
     """One trial: draw the data, split, fit every method, score the test points.
 
     Parameters
@@ -232,7 +252,9 @@ def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories
     data = make_planar_arm(**kw)
     # Same seed: the same policy; the constraint is what is new.
     unseen = {s: make_planar_arm(task_spaces=(s,), **kw) for s in UNSEEN_TASK_SPACES}
-    train, test = train_test_split(np.arange(len(data.X)), test_size=0.1, random_state=seed)
+    train, test = train_test_split(
+        np.arange(len(data.X)), test_size=0.1, random_state=seed
+    )
     X, U, groups = data.X[train], data.U[train], data.groups[train]
     Xt, Ut, gt = data.X[test], data.U[test], data.groups[test]
     ns_t, pi_t, N_t = data.ns[test], data.pi[test], data.N[test]
@@ -246,8 +268,10 @@ def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories
     pred = direct.predict(Xt)
     row = dict(base, method="direct", step1_rbfs=np.nan)
     _space_metrics(row, ns_t, Ut, pred, gt)
-    row.update(nUPE=unconstrained_policy_error(pi_t, pred),
-               nCPE=constrained_policy_error(pi_t, pred, N_t))
+    row.update(
+        nUPE=unconstrained_policy_error(pi_t, pred),
+        nCPE=constrained_policy_error(pi_t, pred, N_t),
+    )
     _unseen_metrics(row, direct, unseen)
     row.update(alpha=1e-8, fit_seconds=seconds)
     rows.append(row)
@@ -266,14 +290,22 @@ def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories
         pi_pred = learner.predict(Xt)
         row = dict(base, method=variant, step1_rbfs=step1_rbfs)
         _space_metrics(row, ns_t, Ut, ns_pred, gt)
-        row.update(nUPE=unconstrained_policy_error(pi_t, pi_pred),
-                   nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
+        row.update(
+            nUPE=unconstrained_policy_error(pi_t, pi_pred),
+            nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
+        )
         _unseen_metrics(row, learner, unseen)
         row.update(alpha=float(np.mean(learner.policy_.alpha_)), fit_seconds=seconds)
-        for g, e, it, ok in zip(step1.groups_, step1.training_error_, step1.n_iter_,
-                                step1.converged_):
-            row.update({f"train_E1_{g}": float(e), f"n_iter_{g}": int(it),
-                        f"converged_{g}": bool(ok)})
+        for g, e, it, ok in zip(
+            step1.groups_, step1.training_error_, step1.n_iter_, step1.converged_
+        ):
+            row.update(
+                {
+                    f"train_E1_{g}": float(e),
+                    f"n_iter_{g}": int(it),
+                    f"converged_{g}": bool(ok),
+                }
+            )
         rows.append(row)
         models[variant] = learner
         # Same step 1, step 2's ridge chosen by holding out each task space.
@@ -283,9 +315,14 @@ def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories
         policy = clone(learner.policy_).set_params(alpha=alpha).fit(X, V)
         seconds_cv = seconds + time.perf_counter() - start
         pi_pred = policy.predict(Xt)
-        row = dict(row, method=f"{variant}_cv", alpha=alpha, fit_seconds=seconds_cv,
-                   nUPE=unconstrained_policy_error(pi_t, pi_pred),
-                   nCPE=constrained_policy_error(pi_t, pi_pred, N_t))
+        row = dict(
+            row,
+            method=f"{variant}_cv",
+            alpha=alpha,
+            fit_seconds=seconds_cv,
+            nUPE=unconstrained_policy_error(pi_t, pi_pred),
+            nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
+        )
         _unseen_metrics(row, policy, unseen)
         rows.append(row)
         models[f"{variant}_cv"] = policy
@@ -294,8 +331,15 @@ def evaluate_trial(seed, *, n_rbf=N_RBF, variants=NOVEL_VARIANTS, n_trajectories
     return rows
 
 
-def run_tables(n_trials=50, *, n_jobs=2, master_seed=0, n_rbf=N_RBF,
-               variants=NOVEL_VARIANTS, progress=True):
+def run_tables(
+    n_trials=50,
+    *,
+    n_jobs=2,
+    master_seed=0,
+    n_rbf=N_RBF,
+    variants=NOVEL_VARIANTS,
+    progress=True,
+):
     """Tables III-V: ``n_trials`` trials.
 
     Parameters
@@ -322,13 +366,21 @@ def run_tables(n_trials=50, *, n_jobs=2, master_seed=0, n_rbf=N_RBF,
     """
     seeds = trial_seeds(master_seed, n_trials, stream=0)
     # Only the first trial ships its fitted models back: they drive Fig. 5.
-    tasks = [{"seed": s, "n_rbf": n_rbf, "variants": tuple(variants),
-              "return_models": i == 0} for i, s in enumerate(seeds)]
-    results = run_parallel(evaluate_trial, tasks, n_jobs=n_jobs, desc="planar tables",
-                           progress=progress)
+    tasks = [
+        {
+            "seed": s,
+            "n_rbf": n_rbf,
+            "variants": tuple(variants),
+            "return_models": i == 0,
+        }
+        for i, s in enumerate(seeds)
+    ]
+    results = run_parallel(
+        evaluate_trial, tasks, n_jobs=n_jobs, desc="planar tables", progress=progress
+    )
     rows, models = [], results[0][1]
     for k, res in enumerate(results):
-        for row in (res[0] if k == 0 else res):
+        for row in res[0] if k == 0 else res:
             rows.append(dict(trial=k, **row))
     return rows, models
 
@@ -363,27 +415,34 @@ def run_fig5(models, *, n_steps=FIG5_STEPS):
     ]
     for panels, space, target, label in FIG5_TASKS:
         for method in methods:
-            run = rollout(models[method], plant, space, np.asarray(target), q0,
-                          n_steps=n_steps)
+            run = rollout(
+                models[method], plant, space, np.asarray(target), q0, n_steps=n_steps
+            )
             runs[(space, method)] = run
         ref = np.rad2deg(runs[(space, "true")].X)
         for method in methods:
             run = runs[(space, method)]
             q = np.rad2deg(run.X)
             task_err = run.R[-1] - np.asarray(target)
-            rows.append({
-                "panels": panels,
-                "task_space": space,
-                "task": label,
-                "method": method,
-                "n_steps": n_steps,
-                "final_q1_deg": q[-1, 0],
-                "final_q2_deg": q[-1, 1],
-                "final_q3_deg": q[-1, 2],
-                "final_task_error": float(np.linalg.norm(task_err)),
-                "rms_joint_diff_to_true_deg": float(np.sqrt(np.mean((q - ref) ** 2))),
-                "final_joint_diff_to_true_deg": float(np.linalg.norm(q[-1] - ref[-1])),
-            })
+            rows.append(
+                {
+                    "panels": panels,
+                    "task_space": space,
+                    "task": label,
+                    "method": method,
+                    "n_steps": n_steps,
+                    "final_q1_deg": q[-1, 0],
+                    "final_q2_deg": q[-1, 1],
+                    "final_q3_deg": q[-1, 2],
+                    "final_task_error": float(np.linalg.norm(task_err)),
+                    "rms_joint_diff_to_true_deg": float(
+                        np.sqrt(np.mean((q - ref) ** 2))
+                    ),
+                    "final_joint_diff_to_true_deg": float(
+                        np.linalg.norm(q[-1] - ref[-1])
+                    ),
+                }
+            )
     return runs, rows
 
 
@@ -414,10 +473,14 @@ def plot_fig5(runs, path):
     # Ours is the paper's settings with step 2's ridge chosen by held-out task
     # spaces (no ground truth); the default-ridge policies are in the table.
     ours = next(m for m in FIG5_OURS if any(k[1] == m for k in runs))
-    methods = {"true": FIG5_METHODS["true"],
-               ours: (METHOD_NAMES[ours], FIG5_METHODS["novel"][1]),
-               "direct": FIG5_METHODS["direct"]}
-    fig, axes = plt.subplots(2, 2, figsize=(11, 9), gridspec_kw={"width_ratios": [1, 1.3]})
+    methods = {
+        "true": FIG5_METHODS["true"],
+        ours: (METHOD_NAMES[ours], FIG5_METHODS["novel"][1]),
+        "direct": FIG5_METHODS["direct"],
+    }
+    fig, axes = plt.subplots(
+        2, 2, figsize=(11, 9), gridspec_kw={"width_ratios": [1, 1.3]}
+    )
     joint_styles = ("-", "--", ":")
     for row, (panels, space, target, label) in enumerate(FIG5_TASKS):
         ax_arm, ax_q = axes[row]
@@ -427,7 +490,9 @@ def plot_fig5(runs, path):
         # that does not (Direct off its data can spin the joints by thousands
         # of degrees) is clipped and its final angles written out.
         shown = [np.rad2deg(runs[(space, m)].X) for m in methods]
-        shown = np.concatenate([q for q in shown if np.abs(q).max() <= 360] or shown[:2])
+        shown = np.concatenate(
+            [q for q in shown if np.abs(q).max() <= 360] or shown[:2]
+        )
         lo, hi = shown.min(), shown.max()
         lo, hi = lo - 0.15 * (hi - lo) - 5, hi + 0.15 * (hi - lo) + 5
         notes = []
@@ -437,33 +502,58 @@ def plot_fig5(runs, path):
             pts = run.plant.joint_positions(run.X[steps])
             for j, (step, p) in enumerate(zip(steps, pts)):
                 last = j == len(steps) - 1
-                ax_arm.plot(p[:, 0], p[:, 1], "-o", color=colour, ms=3,
-                            lw=2.0 if last else 1.0, alpha=1.0 if last else 0.25,
-                            label=name if last else None)
+                ax_arm.plot(
+                    p[:, 0],
+                    p[:, 1],
+                    "-o",
+                    color=colour,
+                    ms=3,
+                    lw=2.0 if last else 1.0,
+                    alpha=1.0 if last else 0.25,
+                    label=name if last else None,
+                )
             # Tip path while the joints stay in range (a spinning arm's path is
             # a scribble).
             inside = np.all((q >= lo) & (q <= hi), axis=1)
             n_in = len(q) if inside.all() else int(np.argmin(inside))
-            tip = run.plant.joint_positions(run.X[:max(n_in, 1)])[:, -1]
+            tip = run.plant.joint_positions(run.X[: max(n_in, 1)])[:, -1]
             ax_arm.plot(tip[:, 0], tip[:, 1], color=colour, lw=0.8, alpha=0.6)
             if n_in < len(q):
-                notes.append(f"{name} leaves the range at t = {run.time[n_in]:.2f} s; "
-                             "final q = (" + ", ".join(f"{v:.0f}" for v in q[-1])
-                             + ") deg")
+                notes.append(
+                    f"{name} leaves the range at t = {run.time[n_in]:.2f} s; "
+                    "final q = (" + ", ".join(f"{v:.0f}" for v in q[-1]) + ") deg"
+                )
             for k in range(3):
-                ax_q.plot(run.time, q[:, k], joint_styles[k], color=colour, lw=1.2,
-                          label=name if k == 0 else None)
+                ax_q.plot(
+                    run.time,
+                    q[:, k],
+                    joint_styles[k],
+                    color=colour,
+                    lw=1.2,
+                    label=name if k == 0 else None,
+                )
                 ax_q.plot(run.time[steps], q[steps, k], "s", color=colour, ms=4)
         ax_q.set_ylim(lo, hi)
         for i, note in enumerate(notes):
-            ax_q.text(0.02, 0.03 + 0.06 * i, note, transform=ax_q.transAxes, fontsize=7,
-                      color="blue" if "Direct" in note else "black")
+            ax_q.text(
+                0.02,
+                0.03 + 0.06 * i,
+                note,
+                transform=ax_q.transAxes,
+                fontsize=7,
+                color="blue" if "Direct" in note else "black",
+            )
         if space == "xy":
             ax_arm.plot(*target, "x", color="green", ms=10, mew=2, label="target")
         else:
             # Direction of the target orientation, drawn from the origin.
-            ax_arm.plot([0, 0.6 * np.cos(target[0])], [0, 0.6 * np.sin(target[0])],
-                        color="green", lw=2, label="target orientation")
+            ax_arm.plot(
+                [0, 0.6 * np.cos(target[0])],
+                [0, 0.6 * np.sin(target[0])],
+                color="green",
+                lw=2,
+                label="target orientation",
+            )
         ax_arm.set_aspect("equal")
         ax_arm.grid(alpha=0.3)
         ax_arm.set_xlabel("x (m)")
@@ -472,12 +562,18 @@ def plot_fig5(runs, path):
         ax_arm.legend(fontsize=7, loc="lower left")
         ax_q.set_xlabel("time (s)")
         ax_q.set_ylabel("joint angle (deg)")
-        ax_q.set_title(f"({panels[2]}) joint angles (solid q1, dashed q2, dotted q3; "
-                       "squares: drawn poses)", fontsize=9)
+        ax_q.set_title(
+            f"({panels[2]}) joint angles (solid q1, dashed q2, dotted q3; "
+            "squares: drawn poses)",
+            fontsize=9,
+        )
         ax_q.grid(alpha=0.3)
         ax_q.legend(fontsize=7, loc="best")
-    fig.suptitle("Planar 3-link arm, policies of trial 0: true (black), ours (red), "
-                 "direct (blue); start q = (90, 45, -20) deg", fontsize=10)
+    fig.suptitle(
+        "Planar 3-link arm, policies of trial 0: true (black), ours (red), "
+        "direct (blue); start q = (90, 45, -20) deg",
+        fontsize=10,
+    )
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
@@ -496,8 +592,15 @@ def _cells(rows):
         for method in methods:
             ref = "direct" if method == "direct" else "novel"
             for metric in ("E_ns", "E1"):
-                out.append(("III", SPACE_NAMES[space], method, f"{metric}_{space}",
-                            PAPER_TABLE_III[space][ref][metric]))
+                out.append(
+                    (
+                        "III",
+                        SPACE_NAMES[space],
+                        method,
+                        f"{metric}_{space}",
+                        PAPER_TABLE_III[space][ref][metric],
+                    )
+                )
     for method in methods:
         ref = "direct" if method == "direct" else "novel"
         for metric in ("nUPE", "nCPE"):
@@ -505,8 +608,15 @@ def _cells(rows):
     for space in UNSEEN_TASK_SPACES:
         for method in methods:
             ref = "direct" if method == "direct" else "novel"
-            out.append(("V", SPACE_NAMES[space], method, f"nCPE_{space}",
-                        PAPER_TABLE_V[space][ref]))
+            out.append(
+                (
+                    "V",
+                    SPACE_NAMES[space],
+                    method,
+                    f"nCPE_{space}",
+                    PAPER_TABLE_V[space][ref],
+                )
+            )
     return out
 
 
@@ -523,8 +633,10 @@ def _worse_cells(rows):
             what.append(f"s.d. {s:.3g} > {ps:.3g}")
         if not what:
             continue
-        head = f"Table {table}, {where + ', ' if where else ''}{METHOD_NAMES[method]}, " \
-               f"{key}: " + "; ".join(what)
+        head = (
+            f"Table {table}, {where + ', ' if where else ''}{METHOD_NAMES[method]}, "
+            f"{key}: " + "; ".join(what)
+        )
         if method == "direct":
             # A larger baseline error than the paper's is not a failure of ours.
             found.append(head + " (baseline)")
@@ -540,31 +652,44 @@ def _diagnose(rows, method, key, vals):
     order = np.argsort(vals)[::-1]
     worst = ", ".join(f"trial {sel[i]['trial']}: {vals[i]:.3g}" for i in order[:3])
     n_out = int(np.sum(vals > 10 * med))
-    keep = order[max(1, len(vals) // 10):]  # without the worst 10 %
-    text = (f"Median {med:.3g}; worst {worst}; {n_out} of {len(vals)} trials above "
-            f"10x the median; mean without the worst 10 % of trials "
-            f"{vals[keep].mean():.3g}.")
+    keep = order[max(1, len(vals) // 10) :]  # without the worst 10 %
+    text = (
+        f"Median {med:.3g}; worst {worst}; {n_out} of {len(vals)} trials above "
+        f"10x the median; mean without the worst 10 % of trials "
+        f"{vals[keep].mean():.3g}."
+    )
     space = next((s for s in SEEN_TASK_SPACES if key.endswith("_" + s)), None)
     if space is not None and f"converged_{space}" in sel[0]:
         conv = np.array([bool(r[f"converged_{space}"]) for r in sel])
         iters = np.array([r[f"n_iter_{space}"] for r in sel])
-        text += (f" Step-1 LM on {space} stopped at its iteration limit in "
-                 f"{int((~conv).sum())} of {len(conv)} trials (median iterations "
-                 f"{np.median(iters):.0f})")
+        text += (
+            f" Step-1 LM on {space} stopped at its iteration limit in "
+            f"{int((~conv).sum())} of {len(conv)} trials (median iterations "
+            f"{np.median(iters):.0f})"
+        )
         if conv.any() and (~conv).any():
-            text += (f"; mean {key} {vals[conv].mean():.3g} where it converged, "
-                     f"{vals[~conv].mean():.3g} where it did not")
-        text += (f". Training E1 median "
-                 f"{np.median([r[f'train_E1_{space}'] for r in sel]):.3g}.")
+            text += (
+                f"; mean {key} {vals[conv].mean():.3g} where it converged, "
+                f"{vals[~conv].mean():.3g} where it did not"
+            )
+        text += (
+            f". Training E1 median "
+            f"{np.median([r[f'train_E1_{space}'] for r in sel]):.3g}."
+        )
     elif space is None:
         ens = np.array([[r[f"E_ns_{s}"] for s in SEEN_TASK_SPACES] for r in sel])
         worst_ens = ens.max(axis=1)
         # Rank correlation with the worst step-1 error of the trial: is it step 1?
         rho = _spearman(vals, worst_ens)
-        text += (f" Spearman rank correlation with the trial's worst step-1 E_ns: "
-                 f"{rho:.2f}; per task space median E_ns " + ", ".join(
-                     f"{s} {np.median(ens[:, i]):.2g}" for i, s in enumerate(SEEN_TASK_SPACES))
-                 + ".")
+        text += (
+            f" Spearman rank correlation with the trial's worst step-1 E_ns: "
+            f"{rho:.2f}; per task space median E_ns "
+            + ", ".join(
+                f"{s} {np.median(ens[:, i]):.2g}"
+                for i, s in enumerate(SEEN_TASK_SPACES)
+            )
+            + "."
+        )
         if key != "nUPE":
             rho_u = _spearman(vals, np.array([r["nUPE"] for r in sel]))
             text += f" Rank correlation with nUPE: {rho_u:.2f}."
@@ -622,7 +747,10 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
     ]
     for space in SEEN_TASK_SPACES:
         for method in methods:
-            ens, e1 = _values(rows, method, f"E_ns_{space}"), _values(rows, method, f"E1_{space}")
+            ens, e1 = (
+                _values(rows, method, f"E_ns_{space}"),
+                _values(rows, method, f"E1_{space}"),
+            )
             paper = PAPER_TABLE_III[space]["direct" if method == "direct" else "novel"]
             lines.append(
                 f"| {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | {mean_sd(ens)} "
@@ -661,8 +789,10 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         for method in methods:
             v = _values(rows, method, f"nCPE_{space}")
             paper = PAPER_TABLE_V[space]["direct" if method == "direct" else "novel"]
-            lines.append(f"| {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | {mean_sd(v)} "
-                         f"| {np.median(v):.2e} | {paper_cell(paper)} |")
+            lines.append(
+                f"| {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | {mean_sd(v)} "
+                f"| {np.median(v):.2e} | {paper_cell(paper)} |"
+            )
     if fig_rows:
         fig_steps = fig_rows[0]["n_steps"]
         lines += [
@@ -696,11 +826,16 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         for space in SEEN_TASK_SPACES:
             stopped = sum(not bool(r[f"converged_{space}"]) for r in sel)
             iters = np.median([r[f"n_iter_{space}"] for r in sel])
-            parts.append(f"{space}: {stopped}/{len(sel)} stopped at the iteration limit "
-                         f"(median {iters:.0f} iterations)")
+            parts.append(
+                f"{space}: {stopped}/{len(sel)} stopped at the iteration limit "
+                f"(median {iters:.0f} iterations)"
+            )
         secs = np.median([r["fit_seconds"] for r in sel])
-        lines.append(f"- {METHOD_NAMES[method]}: " + "; ".join(parts)
-                     + f"; median fit time {secs:.1f} s.")
+        lines.append(
+            f"- {METHOD_NAMES[method]}: "
+            + "; ".join(parts)
+            + f"; median fit time {secs:.1f} s."
+        )
     learner = make_learner(0, n_rbf, n_rbf)
     step1, policy = learner.nullspace, learner.policy
     alphas = [r["alpha"] for r in rows if r["method"] != "direct"]
@@ -722,7 +857,7 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         f"{policy.alpha!r}, chosen values: median {np.median(alphas):.2g}). k-means "
         "centres on the training states (per task space in step 1), widths = mean "
         "distance between centres.",
-        f"- Novel (36 RBFs per task space): the same with `RBFFeatures(36)` in step 1 "
+        "- Novel (36 RBFs per task space): the same with `RBFFeatures(36)` in step 1 "
         "(our default; `benchmarks/results/step1_robustness.md`). Not in the paper: "
         "compared with the paper's Novel values.",
         f"- Direct: `make_pipeline(RBFFeatures({n_rbf}, random_state=seed), "
@@ -739,14 +874,25 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         "- Nothing is tuned on test ground truth.",
     ]
     if wall_seconds is not None:
-        lines.append(f"- Wall time of the whole reproduction (tables + Fig. 5): "
-                     f"{wall_seconds:.0f} s.")
+        lines.append(
+            f"- Wall time of the whole reproduction (tables + Fig. 5): "
+            f"{wall_seconds:.0f} s."
+        )
     write_markdown(path, lines)
     return path
 
 
-def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, n_rbf=N_RBF,
-        variants=NOVEL_VARIANTS, fig_steps=FIG5_STEPS, progress=True):
+def run(
+    n_trials=50,
+    *,
+    n_jobs=2,
+    out=RESULTS_DIR,
+    master_seed=0,
+    n_rbf=N_RBF,
+    variants=NOVEL_VARIANTS,
+    fig_steps=FIG5_STEPS,
+    progress=True,
+):
     """Run the whole planar-arm reproduction and write its files into ``out``.
 
     Parameters
@@ -776,8 +922,14 @@ def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, n_rbf=N_RBF,
     """
     os.makedirs(out, exist_ok=True)
     start = time.perf_counter()
-    rows, models = run_tables(n_trials, n_jobs=n_jobs, master_seed=master_seed,
-                              n_rbf=n_rbf, variants=variants, progress=progress)
+    rows, models = run_tables(
+        n_trials,
+        n_jobs=n_jobs,
+        master_seed=master_seed,
+        n_rbf=n_rbf,
+        variants=variants,
+        progress=progress,
+    )
     runs, fig_rows = run_fig5(models, n_steps=fig_steps)
     paths = {
         "trials_csv": os.path.join(out, "planar_trials.csv"),
@@ -789,8 +941,12 @@ def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, n_rbf=N_RBF,
     write_csv(paths["fig5_csv"], fig_rows)
     plot_fig5(runs, paths["fig5_png"])
     wall = time.perf_counter() - start
-    write_tables(rows, paths["tables_md"], fig_rows=fig_rows, wall_seconds=wall,
-                 n_trials=n_trials)
+    write_tables(
+        rows,
+        paths["tables_md"],
+        fig_rows=fig_rows,
+        wall_seconds=wall,
+        n_trials=n_trials,
+    )
     paths["wall_seconds"] = wall
     return paths
-

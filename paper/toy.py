@@ -41,13 +41,6 @@ from sklearn.linear_model import Ridge
 from sklearn.model_selection import GridSearchCV, GroupKFold, train_test_split
 from sklearn.pipeline import make_pipeline
 
-from sklearn_nullspace import (
-    ConstraintConsistentPolicy,
-    NullspaceComponentRegressor,
-    RBFFeatures,
-    TwoStepNullspaceLearner,
-)
-from sklearn_nullspace.datasets import make_toy
 from paper._common import (
     RESULTS_DIR,
     mean_sd,
@@ -59,6 +52,13 @@ from paper._common import (
     write_csv,
     write_markdown,
 )
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+)
+from sklearn_nullspace.datasets import make_toy
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -79,7 +79,11 @@ __all__ = [
 ]
 
 POLICIES = ("linear", "sinusoidal", "limit_cycle")
-POLICY_NAMES = {"linear": "Linear", "sinusoidal": "Sinusoidal", "limit_cycle": "Limit cycle"}
+POLICY_NAMES = {
+    "linear": "Linear",
+    "sinusoidal": "Sinusoidal",
+    "limit_cycle": "Limit cycle",
+}
 METHOD_NAMES = {
     "direct": "Direct",
     "novel": "Novel (ours)",
@@ -182,8 +186,12 @@ def select_step2_alpha(X, V, trajectory, alphas=STEP2_ALPHAS, n_splits=5):
     scores : ndarray of shape (len(alphas),)
         Mean held-out score of each candidate.
     """
-    search = GridSearchCV(ConstraintConsistentPolicy(_basis()), {"alpha": list(alphas)},
-                          cv=GroupKFold(n_splits), refit=False)
+    search = GridSearchCV(
+        ConstraintConsistentPolicy(_basis()),
+        {"alpha": list(alphas)},
+        cv=GroupKFold(n_splits),
+        refit=False,
+    )
     search.fit(X, V, groups=trajectory)
     return alphas[search.best_index_], search.cv_results_["mean_test_score"]
 
@@ -223,21 +231,36 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
         two-step rows the training E1 of each group (``train_E1_g*``) and
         whether every step-1 fit converged.
     """
-    data = make_toy(policy=policy, n_trajectories=n_trajectories, noise=noise,
-                    random_state=seed)
+    data = make_toy(
+        policy=policy, n_trajectories=n_trajectories, noise=noise, random_state=seed
+    )
     # Same seed without noise: the same constraints, starts and targets, so
     # the same clean trajectories (make_toy draws the noise last).
-    clean = data if noise == 0 else make_toy(policy=policy, n_trajectories=n_trajectories,
-                                             random_state=seed)
-    train, test = train_test_split(np.arange(len(data.X)), test_size=0.1, random_state=seed)
+    clean = (
+        data
+        if noise == 0
+        else make_toy(policy=policy, n_trajectories=n_trajectories, random_state=seed)
+    )
+    train, test = train_test_split(
+        np.arange(len(data.X)), test_size=0.1, random_state=seed
+    )
     X, U, groups = data.X[train], data.U[train], data.groups[train]
     Xt, Ut, gt = clean.X[test], clean.U[test], clean.groups[test]
     ns_t, pi_t, N_t = clean.ns[test], clean.pi[test], clean.N[test]
     c = data.constraints
     # Nearly parallel constraints leave the policy unidentified along them.
-    angle = float(np.degrees(np.arccos(min(1.0, abs(c[0] @ c[1]))))) if len(c) == 2 else np.nan
-    base = {"policy": policy, "seed": seed, "n_trajectories": n_trajectories, "noise": noise,
-            "constraint_angle_deg": angle}
+    angle = (
+        float(np.degrees(np.arccos(min(1.0, abs(c[0] @ c[1])))))
+        if len(c) == 2
+        else np.nan
+    )
+    base = {
+        "policy": policy,
+        "seed": seed,
+        "n_trajectories": n_trajectories,
+        "noise": noise,
+        "constraint_angle_deg": angle,
+    }
 
     rows = []
     start = time.perf_counter()
@@ -246,9 +269,12 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
     pred = direct.predict(Xt)
     row = dict(base, method="direct")
     _group_metrics(row, ns_t, Ut, pred, gt)
-    row.update(nUPE=unconstrained_policy_error(pi_t, pred),
-               nCPE=constrained_policy_error(pi_t, pred, N_t), alpha=1e-8,
-               fit_seconds=seconds)
+    row.update(
+        nUPE=unconstrained_policy_error(pi_t, pred),
+        nCPE=constrained_policy_error(pi_t, pred, N_t),
+        alpha=1e-8,
+        fit_seconds=seconds,
+    )
     rows.append(row)
 
     with warnings.catch_warnings():
@@ -264,9 +290,13 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
     pi_pred = learner.predict(Xt)
     row = dict(base, method="novel")
     _group_metrics(row, ns_t, Ut, ns_pred, gt)
-    row.update(nUPE=unconstrained_policy_error(pi_t, pi_pred),
-               nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
-               alpha=learner.policy_.alpha_, fit_seconds=seconds, **extra)
+    row.update(
+        nUPE=unconstrained_policy_error(pi_t, pi_pred),
+        nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
+        alpha=learner.policy_.alpha_,
+        fit_seconds=seconds,
+        **extra,
+    )
     rows.append(row)
 
     if cv_alpha:
@@ -276,14 +306,19 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
         policy_cv = ConstraintConsistentPolicy(_basis(), alpha=alpha).fit(X, V)
         pi_cv = policy_cv.predict(Xt)
         row = dict(rows[-1], method="novel_cv")
-        row.update(nUPE=unconstrained_policy_error(pi_t, pi_cv),
-                   nCPE=constrained_policy_error(pi_t, pi_cv, N_t), alpha=alpha,
-                   fit_seconds=seconds + time.perf_counter() - start)
+        row.update(
+            nUPE=unconstrained_policy_error(pi_t, pi_cv),
+            nCPE=constrained_policy_error(pi_t, pi_cv, N_t),
+            alpha=alpha,
+            fit_seconds=seconds + time.perf_counter() - start,
+        )
         rows.append(row)
     return rows
 
 
-def run_tables(n_trials=50, *, n_jobs=2, master_seed=0, policies=POLICIES, progress=True):
+def run_tables(
+    n_trials=50, *, n_jobs=2, master_seed=0, policies=POLICIES, progress=True
+):
     """Tables I and II: ``n_trials`` trials of each policy.
 
     Trial ``i`` uses the same seed for every policy (paired data sets:
@@ -309,8 +344,9 @@ def run_tables(n_trials=50, *, n_jobs=2, master_seed=0, policies=POLICIES, progr
     """
     seeds = trial_seeds(master_seed, n_trials, stream=0)
     tasks = [{"policy": p, "seed": s} for p in policies for s in seeds]
-    results = run_parallel(evaluate_trial, tasks, n_jobs=n_jobs, desc="toy tables",
-                           progress=progress)
+    results = run_parallel(
+        evaluate_trial, tasks, n_jobs=n_jobs, desc="toy tables", progress=progress
+    )
     rows = []
     for k, res in enumerate(results):
         for row in res:
@@ -318,8 +354,15 @@ def run_tables(n_trials=50, *, n_jobs=2, master_seed=0, policies=POLICIES, progr
     return rows
 
 
-def run_fig4(n_trials=10, *, n_jobs=2, master_seed=0, noise_levels=NOISE_LEVELS,
-             trajectory_counts=TRAJECTORY_COUNTS, progress=True):
+def run_fig4(
+    n_trials=10,
+    *,
+    n_jobs=2,
+    master_seed=0,
+    noise_levels=NOISE_LEVELS,
+    trajectory_counts=TRAJECTORY_COUNTS,
+    progress=True,
+):
     """Fig. 4: limit-cycle errors vs noise and vs the number of trajectories.
 
     The noise sweep uses 40 trajectories per group; the data-size sweep no
@@ -350,16 +393,29 @@ def run_fig4(n_trials=10, *, n_jobs=2, master_seed=0, noise_levels=NOISE_LEVELS,
     tasks, tags = [], []
     for noise in noise_levels:
         for i, s in enumerate(seeds):
-            tasks.append({"policy": "limit_cycle", "seed": s, "noise": float(noise),
-                          "cv_alpha": False})
+            tasks.append(
+                {
+                    "policy": "limit_cycle",
+                    "seed": s,
+                    "noise": float(noise),
+                    "cv_alpha": False,
+                }
+            )
             tags.append({"sweep": "noise", "value": float(noise), "trial": i})
     for count in trajectory_counts:
         for i, s in enumerate(seeds):
-            tasks.append({"policy": "limit_cycle", "seed": s, "n_trajectories": int(count),
-                          "cv_alpha": False})
+            tasks.append(
+                {
+                    "policy": "limit_cycle",
+                    "seed": s,
+                    "n_trajectories": int(count),
+                    "cv_alpha": False,
+                }
+            )
             tags.append({"sweep": "trajectories", "value": int(count), "trial": i})
-    results = run_parallel(evaluate_trial, tasks, n_jobs=n_jobs, desc="toy fig. 4",
-                           progress=progress)
+    results = run_parallel(
+        evaluate_trial, tasks, n_jobs=n_jobs, desc="toy fig. 4", progress=progress
+    )
     return [dict(tag, **row) for tag, res in zip(tags, results) for row in res]
 
 
@@ -379,11 +435,16 @@ def _worse_cells(rows, policies):
         for method in ("direct", "novel"):
             sel = [r for r in rows if r["policy"] == policy and r["method"] == method]
             for metric, paper, per_group in (
-                ("E_ns", PAPER_TABLE_I, True), ("E1", PAPER_TABLE_I, True),
-                ("nUPE", PAPER_TABLE_II, False), ("nCPE", PAPER_TABLE_II, False),
+                ("E_ns", PAPER_TABLE_I, True),
+                ("E1", PAPER_TABLE_I, True),
+                ("nUPE", PAPER_TABLE_II, False),
+                ("nCPE", PAPER_TABLE_II, False),
             ):
-                vals = np.asarray(_group_values(sel, metric) if per_group
-                                  else [r[metric] for r in sel])
+                vals = np.asarray(
+                    _group_values(sel, metric)
+                    if per_group
+                    else [r[metric] for r in sel]
+                )
                 pm, ps = paper[policy][method][metric]
                 m, s = vals.mean(), vals.std(ddof=1) if len(vals) > 1 else 0.0
                 what = []
@@ -392,36 +453,51 @@ def _worse_cells(rows, policies):
                 if s > ps:
                     what.append(f"s.d. {s:.3g} > {ps:.3g}")
                 if what and method == "novel":
-                    found.append(f"{POLICY_NAMES[policy]}, {METHOD_NAMES[method]}, "
-                                 f"{metric}: " + "; ".join(what) + ". "
-                                 + _diagnose(rows, policy, metric, per_group))
+                    found.append(
+                        f"{POLICY_NAMES[policy]}, {METHOD_NAMES[method]}, "
+                        f"{metric}: "
+                        + "; ".join(what)
+                        + ". "
+                        + _diagnose(rows, policy, metric, per_group)
+                    )
                 elif what:
                     # For Direct a larger error than the paper's is not a failure
                     # of ours; list it for completeness.
-                    found.append(f"{POLICY_NAMES[policy]}, Direct, {metric}: "
-                                 + "; ".join(what) + " (baseline)")
+                    found.append(
+                        f"{POLICY_NAMES[policy]}, Direct, {metric}: "
+                        + "; ".join(what)
+                        + " (baseline)"
+                    )
     return found
 
 
 def _diagnose(rows, policy, metric, per_group, min_angle=5.0):
     """Numbers that locate a bad cell: median, near-parallel constraints, CV ridge."""
     sel = [r for r in rows if r["policy"] == policy and r["method"] == "novel"]
-    cv = {r["seed"]: r for r in rows if r["policy"] == policy and r["method"] == "novel_cv"}
+    cv = {
+        r["seed"]: r
+        for r in rows
+        if r["policy"] == policy and r["method"] == "novel_cv"
+    }
     if per_group:
         return f"Median {np.median(_group_values(sel, metric)):.3g}."
     vals = np.array([r[metric] for r in sel])
     angles = np.array([r["constraint_angle_deg"] for r in sel])
     wide = angles >= min_angle
-    text = (f"Median {np.median(vals):.3g}; the {len(vals) - wide.sum()} trials whose two "
-            f"constraints are less than {min_angle:g} deg apart have mean "
-            f"{vals[~wide].mean() if (~wide).any() else np.nan:.3g}, the others "
-            f"{vals[wide].mean():.3g} (median {np.median(vals[wide]):.3g}). Step 1 is "
-            f"accurate there (median E_ns {np.median(_group_values(sel, 'E_ns')):.2g}).")
+    text = (
+        f"Median {np.median(vals):.3g}; the {len(vals) - wide.sum()} trials whose two "
+        f"constraints are less than {min_angle:g} deg apart have mean "
+        f"{vals[~wide].mean() if (~wide).any() else np.nan:.3g}, the others "
+        f"{vals[wide].mean():.3g} (median {np.median(vals[wide]):.3g}). Step 1 is "
+        f"accurate there (median E_ns {np.median(_group_values(sel, 'E_ns')):.2g})."
+    )
     if cv:
         cv_vals = np.array([cv[r["seed"]][metric] for r in sel])
-        text += (f" With the step-2 ridge by CV: mean {cv_vals.mean():.3g}, median "
-                 f"{np.median(cv_vals):.3g}, constraints >= {min_angle:g} deg apart "
-                 f"{cv_vals[wide].mean():.3g}.")
+        text += (
+            f" With the step-2 ridge by CV: mean {cv_vals.mean():.3g}, median "
+            f"{np.median(cv_vals):.3g}, constraints >= {min_angle:g} deg apart "
+            f"{cv_vals[wide].mean():.3g}."
+        )
     return text
 
 
@@ -498,27 +574,46 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
     lines += [f"- {c}" for c in _worse_cells(rows, policies)] or ["- none"]
     lines += ["", "## Step-2 ridge chosen by CV (Novel, step-2 ridge by CV)", ""]
     for policy in policies:
-        sel = [r["alpha"] for r in rows if r["policy"] == policy and r["method"] == "novel_cv"]
+        sel = [
+            r["alpha"]
+            for r in rows
+            if r["policy"] == policy and r["method"] == "novel_cv"
+        ]
         if sel:
             vals, counts = np.unique(sel, return_counts=True)
-            lines.append(f"- {POLICY_NAMES[policy]}: " + ", ".join(
-                f"alpha={v:g} in {c} trials" for v, c in zip(vals, counts)))
+            lines.append(
+                f"- {POLICY_NAMES[policy]}: "
+                + ", ".join(f"alpha={v:g} in {c} trials" for v, c in zip(vals, counts))
+            )
     if fig_rows:
-        lines += ["", "## Fig. 4 (limit cycle, two-step method): mean (median) per point",
-                  "", "| sweep | value | nUPE | nCPE | E_ns (groups) |", "|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Fig. 4 (limit cycle, two-step method): mean (median) per point",
+            "",
+            "| sweep | value | nUPE | nCPE | E_ns (groups) |",
+            "|---|---|---|---|---|",
+        ]
         for sweep in ("noise", "trajectories"):
-            sel = [r for r in fig_rows if r["sweep"] == sweep and r["method"] == "novel"]
+            sel = [
+                r for r in fig_rows if r["sweep"] == sweep and r["method"] == "novel"
+            ]
             for v in sorted({r["value"] for r in sel}):
                 at = [r for r in sel if r["value"] == v]
                 cells = []
-                for vals in ([r["nUPE"] for r in at], [r["nCPE"] for r in at],
-                             _group_values(at, "E_ns")):
+                for vals in (
+                    [r["nUPE"] for r in at],
+                    [r["nCPE"] for r in at],
+                    _group_values(at, "E_ns"),
+                ):
                     cells.append(f"{np.mean(vals):.2e} ({np.median(vals):.2e})")
                 lines.append(f"| {sweep} | {v:g} | " + " | ".join(cells) + " |")
-        lines += ["", "Noise is added to the observed x and u (a fraction of each column's "
-                  "s.d.); errors are measured at the noise-free test states against the "
-                  "noise-free truth. The noise sweep uses 40 trajectories per group, the "
-                  "data-size sweep no noise."]
+        lines += [
+            "",
+            "Noise is added to the observed x and u (a fraction of each column's "
+            "s.d.); errors are measured at the noise-free test states against the "
+            "noise-free truth. The noise sweep uses 40 trajectories per group, the "
+            "data-size sweep no noise.",
+        ]
     step1 = make_learner(0).nullspace
     fits = [r for r in rows if r["method"] == "novel"]
     not_conv = sum(not r["converged"] for r in fits)
@@ -553,8 +648,10 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         f"- Step-1 fits that stopped on the LM iteration limit: {not_conv} of {len(fits)}.",
     ]
     if wall_seconds is not None:
-        lines.append(f"- Wall time of the whole reproduction (tables + Fig. 4): "
-                     f"{wall_seconds:.0f} s.")
+        lines.append(
+            f"- Wall time of the whole reproduction (tables + Fig. 4): "
+            f"{wall_seconds:.0f} s."
+        )
     write_markdown(path, lines)
     return path
 
@@ -579,8 +676,10 @@ def plot_fig4(rows, path):
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(6, 7))
-    labels = {"noise": "noise (fraction of the data's s.d.)",
-              "trajectories": "training trajectories per group"}
+    labels = {
+        "noise": "noise (fraction of the data's s.d.)",
+        "trajectories": "training trajectories per group",
+    }
     for ax, sweep in zip(axes, ("noise", "trajectories")):
         sel = [r for r in rows if r["sweep"] == sweep and r["method"] == "novel"]
         values = sorted({r["value"] for r in sel})
@@ -602,17 +701,28 @@ def plot_fig4(rows, path):
         ax.grid(True, which="major", alpha=0.3)
         ax.legend()
     n = len({r["trial"] for r in rows})
-    axes[0].set_title(f"Limit-cycle policy, two-step method: mean of {n} trials "
-                      "(band: quartiles)", fontsize=10)
+    axes[0].set_title(
+        f"Limit-cycle policy, two-step method: mean of {n} trials (band: quartiles)",
+        fontsize=10,
+    )
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
     return path
 
 
-def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, fig_trials=10,
-        noise_levels=NOISE_LEVELS, trajectory_counts=TRAJECTORY_COUNTS, policies=POLICIES,
-        progress=True):
+def run(
+    n_trials=50,
+    *,
+    n_jobs=2,
+    out=RESULTS_DIR,
+    master_seed=0,
+    fig_trials=10,
+    noise_levels=NOISE_LEVELS,
+    trajectory_counts=TRAJECTORY_COUNTS,
+    policies=POLICIES,
+    progress=True,
+):
     """Run the whole toy reproduction and write its files into ``out``.
 
     Parameters
@@ -642,11 +752,21 @@ def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, fig_trials=10,
     """
     os.makedirs(out, exist_ok=True)
     start = time.perf_counter()
-    rows = run_tables(n_trials, n_jobs=n_jobs, master_seed=master_seed, policies=policies,
-                      progress=progress)
-    fig_rows = run_fig4(fig_trials, n_jobs=n_jobs, master_seed=master_seed,
-                        noise_levels=noise_levels, trajectory_counts=trajectory_counts,
-                        progress=progress)
+    rows = run_tables(
+        n_trials,
+        n_jobs=n_jobs,
+        master_seed=master_seed,
+        policies=policies,
+        progress=progress,
+    )
+    fig_rows = run_fig4(
+        fig_trials,
+        n_jobs=n_jobs,
+        master_seed=master_seed,
+        noise_levels=noise_levels,
+        trajectory_counts=trajectory_counts,
+        progress=progress,
+    )
     paths = {
         "trials_csv": os.path.join(out, "toy_trials.csv"),
         "tables_md": os.path.join(out, "toy_tables.md"),
@@ -657,7 +777,12 @@ def run(n_trials=50, *, n_jobs=2, out=RESULTS_DIR, master_seed=0, fig_trials=10,
     write_csv(paths["fig4_csv"], uniform_rows(fig_rows))
     plot_fig4(fig_rows, paths["fig4_png"])
     wall = time.perf_counter() - start
-    write_tables(rows, paths["tables_md"], wall_seconds=wall, n_trials=n_trials,
-                 fig_rows=fig_rows)
+    write_tables(
+        rows,
+        paths["tables_md"],
+        wall_seconds=wall,
+        n_trials=n_trials,
+        fig_rows=fig_rows,
+    )
     paths["wall_seconds"] = wall
     return paths

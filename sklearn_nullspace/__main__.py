@@ -38,7 +38,6 @@ from sklearn_nullspace.metrics import (
     unconstrained_policy_error,
 )
 
-
 # Candidate step-2 ridges for the leave-one-task-space-out selection.
 POLICY_ALPHAS = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 
@@ -48,8 +47,12 @@ def _demo_problems(seed):
     toy = make_toy(policy="linear", random_state=seed)
     arm = make_planar_arm(random_state=seed)
     return [
-        ("toy, linear policy, 2 constraints", toy, RBFFeatures(36, centers="grid"),
-         RBFFeatures(36, centers="grid")),
+        (
+            "toy, linear policy, 2 constraints",
+            toy,
+            RBFFeatures(36, centers="grid"),
+            RBFFeatures(36, centers="grid"),
+        ),
         ("planar 3-link arm, 3 task spaces", arm, RBFFeatures(36), RBFFeatures(100)),
     ]
 
@@ -86,8 +89,12 @@ def evaluate_methods(data, step1_basis, step2_basis, *, seed=0, n_jobs=None):
         ConstraintConsistentPolicy(step2_basis, random_state=seed),
         policy_alphas=alphas,
     )
-    direct = make_pipeline(RBFFeatures(step2_basis.n_centers, centers=step2_basis.centers,
-                                       random_state=seed), Ridge(alpha=1e-8))
+    direct = make_pipeline(
+        RBFFeatures(
+            step2_basis.n_centers, centers=step2_basis.centers, random_state=seed
+        ),
+        Ridge(alpha=1e-8),
+    )
     rows = []
     for name, model in [("two-step (ours)", learner), ("direct (eq. 4)", direct)]:
         start = time.perf_counter()
@@ -100,13 +107,15 @@ def evaluate_methods(data, step1_basis, step2_basis, *, seed=0, n_jobs=None):
         seconds = time.perf_counter() - start
         pi = model.predict(X[idx_test])
         test = idx_test
-        rows.append({
-            "method": name,
-            "E_ns": nullspace_error(data.ns[test], ns),
-            "nUPE": unconstrained_policy_error(data.pi[test], pi),
-            "nCPE": constrained_policy_error(data.pi[test], pi, data.N[test]),
-            "fit_seconds": seconds,
-        })
+        rows.append(
+            {
+                "method": name,
+                "E_ns": nullspace_error(data.ns[test], ns),
+                "nUPE": unconstrained_policy_error(data.pi[test], pi),
+                "nCPE": constrained_policy_error(data.pi[test], pi, data.N[test]),
+                "fit_seconds": seconds,
+            }
+        )
     return rows
 
 
@@ -131,8 +140,11 @@ def demo(seed=0, n_jobs=None, out=sys.stdout):
 
 def main(argv=None):
     """Entry point of ``python -m sklearn_nullspace`` and ``sklearn-nullspace``."""
-    parser = argparse.ArgumentParser(prog="python -m sklearn_nullspace", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m sklearn_nullspace",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     p_demo = sub.add_parser("demo", help="fit two-step and direct on built-in data")
     p_demo.add_argument("--seed", type=int, default=0)
@@ -142,16 +154,25 @@ def main(argv=None):
     p_fit.add_argument("--state", required=True, help="comma-separated state columns")
     p_fit.add_argument("--action", required=True, help="comma-separated action columns")
     p_fit.add_argument("--group", required=True, help="task-space label column")
-    p_fit.add_argument("--rbf", type=int, default=36, help="RBFs per task space (step 1)")
+    p_fit.add_argument(
+        "--rbf", type=int, default=36, help="RBFs per task space (step 1)"
+    )
     p_fit.add_argument("--policy-rbf", type=int, default=100, help="RBFs of the policy")
     p_fit.add_argument("--n-jobs", type=int, default=None)
     p_fit.add_argument("--seed", type=int, default=0)
-    p_fit.add_argument("-o", "--output", required=True, help="model file to write (joblib)")
-    p_pred = sub.add_parser("predict", help="apply a fitted model to the states of a CSV")
+    p_fit.add_argument(
+        "-o", "--output", required=True, help="model file to write (joblib)"
+    )
+    p_pred = sub.add_parser(
+        "predict", help="apply a fitted model to the states of a CSV"
+    )
     p_pred.add_argument("model", help="model file written by 'fit'")
     p_pred.add_argument("data", help="CSV file with the model's state columns")
-    p_pred.add_argument("--group", default=None,
-                        help="task-space label column: also predict nullspace components")
+    p_pred.add_argument(
+        "--group",
+        default=None,
+        help="task-space label column: also predict nullspace components",
+    )
     p_pred.add_argument("-o", "--output", required=True, help="CSV file to write")
     args = parser.parse_args(argv)
     if args.command == "fit":
@@ -172,7 +193,9 @@ def _read(path, columns):
     frame = pd.read_csv(path)
     missing = [c for c in columns if c not in frame.columns]
     if missing:
-        raise SystemExit(f"{path}: no column(s) {missing}; it has {list(frame.columns)}")
+        raise SystemExit(
+            f"{path}: no column(s) {missing}; it has {list(frame.columns)}"
+        )
     return frame
 
 
@@ -184,9 +207,12 @@ def fit_csv(args):
     frame = _read(args.data, state + action + [args.group])
     X, U, groups = frame[state], frame[action].to_numpy(), frame[args.group].to_numpy()
     learner = TwoStepNullspaceLearner(
-        NullspaceComponentRegressor(RBFFeatures(args.rbf), n_jobs=args.n_jobs,
-                                    random_state=args.seed),
-        ConstraintConsistentPolicy(RBFFeatures(args.policy_rbf, random_state=args.seed)),
+        NullspaceComponentRegressor(
+            RBFFeatures(args.rbf), n_jobs=args.n_jobs, random_state=args.seed
+        ),
+        ConstraintConsistentPolicy(
+            RBFFeatures(args.policy_rbf, random_state=args.seed)
+        ),
         policy_alphas=POLICY_ALPHAS if len(np.unique(groups)) >= 3 else None,
     )
     learner.fit(X, U, groups)

@@ -87,7 +87,10 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
 
     _parameter_constraints = {
         "n_centers": [Interval(numbers.Integral, 1, None, closed="left")],
-        "width": [StrOptions({"mean_distance"}), Interval(numbers.Real, 0, None, closed="neither")],
+        "width": [
+            StrOptions({"mean_distance"}),
+            Interval(numbers.Real, 0, None, closed="neither"),
+        ],
         "centers": [StrOptions({"kmeans", "grid"})],
         "normalize": ["boolean"],
         "random_state": ["random_state"],
@@ -171,7 +174,8 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self)
         X = np.asarray(
-            validate_data(self, X, reset=False, dtype=[np.float64, np.float32]), dtype=np.float64
+            validate_data(self, X, reset=False, dtype=[np.float64, np.float32]),
+            dtype=np.float64,
         )
         phi = np.empty((len(X), len(self.centers_)))
         # Row blocks: the distance and exponential temporaries stay at

@@ -16,7 +16,11 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
-from sklearn_nullspace._penalties import anchor_path, anchored_penalty, smoothing_penalty
+from sklearn_nullspace._penalties import (
+    anchor_path,
+    anchored_penalty,
+    smoothing_penalty,
+)
 
 # Relative E1 below which a start is taken to be in the zero-residual basin.
 _ZERO_RESIDUAL = 1e-10
@@ -67,12 +71,21 @@ class E1Problem:
     """
 
     def __init__(
-        self, features, U, weights, alpha, rcond, smoothing=0.0, curvature=None,
+        self,
+        features,
+        U,
+        weights,
+        alpha,
+        rcond,
+        smoothing=0.0,
+        curvature=None,
         owned=True,
     ):
         # The features are the fit's largest array and used for nothing else:
         # their buffer becomes Q's (one n x m array per group, not two).
-        self.basis = Orthonormal(features, weights, rcond=rcond, overwrite_features=owned)
+        self.basis = Orthonormal(
+            features, weights, rcond=rcond, overwrite_features=owned
+        )
         self.U = U
         self.weights = weights
         if alpha > 0:

@@ -80,7 +80,9 @@ def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE, upper_only=Fal
             g = g * np.sqrt(weights[start:stop])[:, None]
         rows = buffer[: stop - start]
         for a in range(d):  # column block a of kron(g, f) is g_a f
-            np.multiply(F[start:stop], g[:, a : a + 1], out=rows[:, a * m : (a + 1) * m])
+            np.multiply(
+                F[start:stop], g[:, a : a + 1], out=rows[:, a * m : (a + 1) * m]
+            )
         # rows.T is Fortran-ordered: syrk reads it without a copy and updates
         # the upper triangle in place (half the flops of rows.T @ rows).
         gram = dsyrk(1.0, rows.T, beta=1.0, c=gram, trans=0, lower=0, overwrite_c=1)
@@ -196,23 +198,36 @@ class Orthonormal:
         C-contiguous float64 array.
     """
 
-    def __init__(self, F, weights=None, rcond=1e-10, chunk_size=CHUNK_SIZE,
-                 overwrite_features=False):
+    def __init__(
+        self,
+        F,
+        weights=None,
+        rcond=1e-10,
+        chunk_size=CHUNK_SIZE,
+        overwrite_features=False,
+    ):
         sw = None if weights is None else np.sqrt(weights)
         # SVD of the triangular factor of F, not eigh of F^T F: the latter
         # squares the condition number and invents singular values below
         # ~1e-8 s_max, i.e. keeps noise directions. The weighted rows are
         # made block by block, never as a whole weighted copy of F.
-        rows = (lambda start, stop: F[start:stop]) if sw is None else (
-            lambda start, stop: F[start:stop] * sw[start:stop, None])
+        rows = (
+            (lambda start, stop: F[start:stop])
+            if sw is None
+            else (lambda start, stop: F[start:stop] * sw[start:stop, None])
+        )
         R, _ = triangular_factor(rows, n_rows=len(F), chunk_size=chunk_size)
         _, svals, Vt = np.linalg.svd(R, full_matrices=False)
         keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
         self.svals = svals[keep]
         self.V = Vt[keep].T
         self.rank = int(keep.sum())
-        in_place = (overwrite_features and F.dtype == np.float64
-                    and F.flags.c_contiguous and F.flags.writeable)
+        in_place = (
+            overwrite_features
+            and F.dtype == np.float64
+            and F.flags.c_contiguous
+            and F.flags.writeable
+        )
         if in_place:
             self.Q = _right_multiply_in_place(F, self.V, self.svals, chunk_size)
         else:
@@ -354,7 +369,10 @@ def levenberg_marquardt_e1(
 
         def penalty_grad(C):
             return ((C - centre) @ pen).ravel()
-    scale = float(np.einsum("ij,ij->", U, U) if weights is None else weights @ (U * U).sum(1))
+
+    scale = float(
+        np.einsum("ij,ij->", U, U) if weights is None else weights @ (U * U).sum(1)
+    )
     tiny = 1e-30 * max(scale, np.finfo(float).tiny)
 
     C = np.array(C0, dtype=float)
@@ -366,7 +384,9 @@ def levenberg_marquardt_e1(
     history = []
     for n_iter in range(1, max_iter + 1):
         if objective <= tiny:
-            return LMResult(C, e1, objective, n_iter - 1, True, "objective is zero", lam)
+            return LMResult(
+                C, e1, objective, n_iter - 1, True, "objective is zero", lam
+            )
         r, G = e1_residuals(V, U, eps2)
         # Upper triangle only: the Cholesky factorisation and dsymv read nothing else.
         H = khatri_rao_gram(G, Q, weights, chunk_size=chunk_size, upper_only=True)
@@ -378,7 +398,9 @@ def levenberg_marquardt_e1(
         col_norms = np.sqrt(np.clip(np.diag(H), 0.0, None))
         cosine = np.abs(grad) / (col_norms * np.sqrt(objective) + tiny)
         if cosine.max() <= tol:
-            return LMResult(C, e1, objective, n_iter, True, "gradient is orthogonal", lam)
+            return LMResult(
+                C, e1, objective, n_iter, True, "gradient is orthogonal", lam
+            )
         if lam is None:
             lam = 1e-3 * max(np.diag(H).max(), tiny)
         while True:
@@ -398,12 +420,16 @@ def levenberg_marquardt_e1(
             lam *= nu
             nu *= 2.0
             if lam > 1e16 * max(np.diag(H).max(), tiny) or not np.isfinite(lam):
-                return LMResult(C, e1, objective, n_iter, True, "no further decrease", lam)
+                return LMResult(
+                    C, e1, objective, n_iter, True, "no further decrease", lam
+                )
         small_step = np.linalg.norm(step) <= tol * (np.linalg.norm(C) + tol)
         small_decrease = actual <= tol * objective
         C, V, e1, objective = C_new, V_new, e1_new, objective_new
         if small_step or small_decrease:
-            return LMResult(C, e1, objective, n_iter, True, "relative reduction below tol", lam)
+            return LMResult(
+                C, e1, objective, n_iter, True, "relative reduction below tol", lam
+            )
         history.append(objective)
         if len(history) > STALL_WINDOW:
             before = history[-STALL_WINDOW - 1]

@@ -20,7 +20,11 @@ import numpy as np
 from scipy.spatial.distance import cdist
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
 from sklearn.utils._param_validation import Interval
-from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
+from sklearn.utils.validation import (
+    _check_sample_weight,
+    check_is_fitted,
+    validate_data,
+)
 
 from sklearn_nullspace._validation import as_2d_targets
 
@@ -188,7 +192,7 @@ class LocalLinearRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         n, p = xb.shape
         outer = (xb[:, :, None] * xb[:, None, :]).reshape(n, p * p)
         gram = (weights.T @ outer).reshape(-1, p, p)
-        rhs = (weights.T @ (xb[:, :, None] * Y[:, None, :]).reshape(n, -1))
+        rhs = weights.T @ (xb[:, :, None] * Y[:, None, :]).reshape(n, -1)
         rhs = rhs.reshape(-1, p, Y.shape[1])
         coefs = np.linalg.pinv(gram, rcond=1e-12, hermitian=True) @ rhs
         slopes = coefs[:, :-1]

@@ -280,7 +280,10 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
 
         subs = [p[0] for p in problems]
         fit_kw = dict(
-            max_iter=self.max_iter, tol=self.tol, n_jobs=self.n_jobs, verbose=self.verbose
+            max_iter=self.max_iter,
+            tol=self.tol,
+            n_jobs=self.n_jobs,
+            verbose=self.verbose,
         )
         if self.anchor > 0:
             results = run_anchored(subs, self.anchor, **fit_kw)
@@ -320,7 +323,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         # Anchored fits never refine: skip the curvature penalty (its Gram
         # takes finite differences of every feature at every state).
         smoothing = 0.0 if self.anchor > 0 else self.smoothing
-        sub = E1Problem(features, Ug, None, self.alpha, _RCOND, smoothing, curvature, owned)
+        sub = E1Problem(
+            features, Ug, None, self.alpha, _RCOND, smoothing, curvature, owned
+        )
         return [(sub, targets, wide and wide.rows(slice(None)), (label, 0))]
 
     def _local_problems(self, label, Xg, Ug, locals_):
@@ -359,7 +364,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             self.n_skipped_local_models_ = np.zeros(n_groups, dtype=int)
         for g, label in enumerate(self.groups_):
             if self.model == "parametric":
-                self.models_[label] = _ParametricComponent(locals_[label], coefs[label][0])
+                self.models_[label] = _ParametricComponent(
+                    locals_[label], coefs[label][0]
+                )
                 continue
             centers, skipped = locals_[label]
             if skipped.all():
@@ -369,7 +376,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 )
             used = np.flatnonzero(~skipped)
             stacked = np.stack([coefs[label][m] for m in used])
-            self.models_[label] = LocalLinearMixture(centers[used], self.sigma2, stacked)
+            self.models_[label] = LocalLinearMixture(
+                centers[used], self.sigma2, stacked
+            )
             self.n_local_models_[g] = len(centers)
             self.n_skipped_local_models_[g] = int(skipped.sum())
         self.training_error_ = np.array(

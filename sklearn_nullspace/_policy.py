@@ -31,7 +31,11 @@ import numbers
 import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
-from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
+from sklearn.utils.validation import (
+    _check_sample_weight,
+    check_is_fitted,
+    validate_data,
+)
 
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._lm import (
@@ -57,8 +61,9 @@ _ZERO_NORM = 1e-10
 _MIN_WEIGHT = 1e-6
 
 
-def consistent_least_squares(features, V, weights=None, alpha="gcv", rcond=1e-12,
-                             chunk_size=CHUNK_SIZE):
+def consistent_least_squares(
+    features, V, weights=None, alpha="gcv", rcond=1e-12, chunk_size=CHUNK_SIZE
+):
     """Closed-form CCL weights for features (n, m) and targets V (n, d).
 
     Minimises ``sum_n w_n (||v_n|| - v_hat_n . W f_n)^2 + alpha ||W||^2``.
@@ -109,8 +114,9 @@ class _ConsistentFactor:
     about 1e-8, squaring leaves them to round-off.
     """
 
-    def __init__(self, features, V, weights=None, rcond=1e-12, chunk_size=CHUNK_SIZE,
-                 gram=False):
+    def __init__(
+        self, features, V, weights=None, rcond=1e-12, chunk_size=CHUNK_SIZE, gram=False
+    ):
         n, self.d = V.shape
         norms = np.linalg.norm(V, axis=1)
         directions = V / np.where(norms > 0, norms, 1.0)[:, None]
@@ -118,8 +124,9 @@ class _ConsistentFactor:
         self.total = float(w @ norms**2)
         if gram:
             # sum_n w_n kron(v_hat v_hat^T, f f^T) = V S^2 V^T, and U^T z = S^-1 V^T A^T t.
-            eig, vecs = np.linalg.eigh(khatri_rao_gram(directions, features, weights,
-                                                       chunk_size=chunk_size))
+            eig, vecs = np.linalg.eigh(
+                khatri_rao_gram(directions, features, weights, chunk_size=chunk_size)
+            )
             svals, Vt = np.sqrt(np.clip(eig, 0.0, None)), vecs.T
             rhs = Vt @ khatri_rao_rhs(directions, features, norms, weights).ravel()
             proj = rhs / np.where(svals > 0, svals, 1.0)
@@ -127,11 +134,14 @@ class _ConsistentFactor:
         else:
             sw = np.sqrt(w)
             feature_rows = (
-                features if callable(features) else (lambda start, stop: features[start:stop])
+                features
+                if callable(features)
+                else (lambda start, stop: features[start:stop])
             )
             R, z = triangular_factor(
                 lambda start, stop: khatri_rao_rows(
-                    directions[start:stop] * sw[start:stop, None], feature_rows(start, stop)
+                    directions[start:stop] * sw[start:stop, None],
+                    feature_rows(start, stop),
                 ),
                 norms * sw,
                 chunk_size=chunk_size,
@@ -256,7 +266,13 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
     }
 
     def __init__(
-        self, basis=None, *, model="parametric", sigma2=0.25, alpha="gcv", weighting="norm",
+        self,
+        basis=None,
+        *,
+        model="parametric",
+        sigma2=0.25,
+        alpha="gcv",
+        weighting="norm",
         random_state=None,
     ):
         self.basis = basis
@@ -316,13 +332,18 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             w = w * sq / (np.sum(w * sq) / np.sum(w))
         if self.model == "parametric":
             basis = clone(self.basis) if self.basis is not None else RBFFeatures(100)
-            if "random_state" in basis.get_params() and basis.get_params()["random_state"] is None:
+            if (
+                "random_state" in basis.get_params()
+                and basis.get_params()["random_state"] is None
+            ):
                 basis.set_params(random_state=self.random_state)
             basis.fit(X)
             self.basis_ = basis
             # Features made block by block inside the factorisation: memory
             # stays at one block, whatever the number of samples.
-            factor = _ConsistentFactor(lambda start, stop: basis.transform(X[start:stop]), V, w)
+            factor = _ConsistentFactor(
+                lambda start, stop: basis.transform(X[start:stop]), V, w
+            )
             path = []
             for k, alpha in enumerate(alphas):
                 est = self if k == 0 else copy.copy(self)
@@ -336,7 +357,9 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             for m, center in enumerate(centers):
                 keep = weights[:, m] > _MIN_WEIGHT
                 feats = with_bias(X[keep] - center)
-                factors.append(_ConsistentFactor(feats, V[keep], weights[keep, m], gram=True))
+                factors.append(
+                    _ConsistentFactor(feats, V[keep], weights[keep, m], gram=True)
+                )
             self.centers_ = centers
             path = []
             for k, alpha in enumerate(alphas):

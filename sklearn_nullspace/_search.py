@@ -140,7 +140,9 @@ def escape(problems, escapes, results, parallel, *, max_iter, tol):
     results = list(results)
 
     def needed(i):
-        return not problems[i].exact(results[i]) and problems[i].wrong_way(results[i].coef)
+        return not problems[i].exact(results[i]) and problems[i].wrong_way(
+            results[i].coef
+        )
 
     todo = [i for i in range(len(problems)) if needed(i)]
     screen_iter = min(SCREEN_ITER, max_iter)
@@ -191,7 +193,9 @@ def refine(problems, results, parallel, *, max_iter, tol):
     higher on one group of 40); from the kept fit it only settles the
     directions E1 leaves free.
     """
-    todo = [i for i, problem in enumerate(problems) if problem.refine_penalty is not None]
+    todo = [
+        i for i, problem in enumerate(problems) if problem.refine_penalty is not None
+    ]
     if not todo:
         return results
     refined = parallel(

@@ -123,7 +123,11 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         self.n_nullspace_fits = n_nullspace_fits
 
     def _make_nullspace(self):
-        return clone(self.nullspace) if self.nullspace is not None else NullspaceComponentRegressor()
+        return (
+            clone(self.nullspace)
+            if self.nullspace is not None
+            else NullspaceComponentRegressor()
+        )
 
     def fit(self, X, y, groups=None):
         """Fit step 1 per group, then step 2 on all step-1 predictions.
@@ -155,7 +159,11 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         k = len(self.nullspace_fits_)
         stack = (lambda a: np.concatenate([a] * k)) if k > 1 else np.asarray
         X_all, groups_all = stack(X), stack(groups)
-        policy = clone(self.policy) if self.policy is not None else ConstraintConsistentPolicy()
+        policy = (
+            clone(self.policy)
+            if self.policy is not None
+            else ConstraintConsistentPolicy()
+        )
         if self.policy_alphas is not None:
             U = stack(np.asarray(Y, dtype=np.float64)).reshape(V.shape)
             alpha, self.policy_alpha_errors_ = select_policy_alpha(
@@ -290,7 +298,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             if label in self.groups_ and not new_task_space:
                 pred = self.nullspace_.predict(X[mask], groups=groups[mask])
             else:
-                step1 = self._make_nullspace().fit(X[mask], U[mask], groups=groups[mask])
+                step1 = self._make_nullspace().fit(
+                    X[mask], U[mask], groups=groups[mask]
+                )
                 pred = step1.predict(X[mask], groups=groups[mask])
             V[mask] = np.asarray(pred).reshape(-1, U.shape[1])
         norms = np.linalg.norm(V, axis=1)
@@ -351,7 +361,9 @@ def select_policy_alpha(policy, X, U, V, groups, alphas):
         )
     alphas = np.asarray(alphas, dtype=np.float64).ravel()
     if alphas.size == 0 or np.any(alphas < 0) or not np.all(np.isfinite(alphas)):
-        raise ValueError(f"policy_alphas must be non-negative finite floats, got {alphas}.")
+        raise ValueError(
+            f"policy_alphas must be non-negative finite floats, got {alphas}."
+        )
     norms = np.linalg.norm(V, axis=1)
     directions = V / np.where(norms > 0, norms, 1.0)[:, None]
     errors = np.zeros(len(alphas))
@@ -362,7 +374,10 @@ def select_policy_alpha(policy, X, U, V, groups, alphas):
             # One factorisation per held-out task space; each alpha is one small solve.
             path = clone(policy)._fit_path(X[~held], V[~held], None, list(alphas))
         else:
-            path = [clone(policy).set_params(alpha=a).fit(X[~held], V[~held]) for a in alphas]
+            path = [
+                clone(policy).set_params(alpha=a).fit(X[~held], V[~held])
+                for a in alphas
+            ]
         for i, fitted in enumerate(path):
             pi = np.asarray(fitted.predict(X[held])).reshape(-1, U.shape[1])
             sq = np.einsum("ij,ij->i", directions[held], U[held] - pi) ** 2

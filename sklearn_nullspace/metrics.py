@@ -47,7 +47,9 @@ def _pair(name_true, y_true, name_pred, y_pred):
 def _weights(sample_weight, n):
     if sample_weight is None:
         return None
-    w = check_array(sample_weight, ensure_2d=False, dtype=np.float64, input_name="sample_weight")
+    w = check_array(
+        sample_weight, ensure_2d=False, dtype=np.float64, input_name="sample_weight"
+    )
     check_consistent_length(w, np.empty(n))
     if np.any(w < 0):
         raise ValueError("sample_weight must be non-negative.")

@@ -13,7 +13,7 @@ try:  # one clear message instead of an ImportError per test module
 except ImportError as exc:
     raise pytest.UsageError(
         f"sklearn_nullspace or one of its dependencies is not installed in this Python "
-        f"({exc}). Run the README's test command: pip install \".[test]\" && python -m pytest"
+        f'({exc}). Run the README\'s test command: pip install ".[test]" && python -m pytest'
     ) from exc
 
 import numpy as np  # noqa: E402
@@ -42,7 +42,9 @@ def make_attractor_demos(seed=0, n_traj=20, n_steps=30, angles=(0.3, 1.4)):
             x = x + u
     return {
         name: np.concatenate(v)
-        for name, v in zip(["X", "U", "ns", "pi", "N", "groups"], [X, U, NS, PI, N_all, groups])
+        for name, v in zip(
+            ["X", "U", "ns", "pi", "N", "groups"], [X, U, NS, PI, N_all, groups]
+        )
     }
 
 

@@ -18,8 +18,8 @@ from sklearn_nullspace import (
     NullspaceComponentRegressor,
     RBFFeatures,
     TwoStepNullspaceLearner,
+    metrics,
 )
-from sklearn_nullspace import metrics
 from sklearn_nullspace.datasets import make_toy
 
 # The error tests fit tiny models with few iterations; convergence is not
@@ -143,7 +143,9 @@ def test_nan_in_groups(toy):
 @pytest.mark.parametrize("name", sorted(SUPERVISED))
 def test_Y_rows_differ_from_X_rows_at_fit(name, toy):
     X, U, g = toy
-    with pytest.raises(ValueError, match=r"inconsistent numbers of samples: \[180, 179\]"):
+    with pytest.raises(
+        ValueError, match=r"inconsistent numbers of samples: \[180, 179\]"
+    ):
         _fit(name, X, U[:-1], g)
 
 
@@ -159,7 +161,9 @@ def test_Y_rows_differ_from_X_rows_at_score(name, toy, fitted):
 def test_Y_outputs_differ_from_fit_at_score(name, toy, fitted):
     X, U, g = toy
     args = (g,) if name in GROUPED else ()
-    with pytest.raises(ValueError, match=r"y has 3 output\(s\) but the model was fitted on 2"):
+    with pytest.raises(
+        ValueError, match=r"y has 3 output\(s\) but the model was fitted on 2"
+    ):
         fitted[name].score(X, np.column_stack([U, U[:, 0]]), *args)
 
 
@@ -198,7 +202,9 @@ def test_wrong_number_of_features_at_predict(name, toy):
 @pytest.mark.parametrize("name", GROUPED)
 def test_groups_of_wrong_length_at_fit(name, toy):
     X, U, g = toy
-    with pytest.raises(ValueError, match="groups has 179 entries but X has 180 samples"):
+    with pytest.raises(
+        ValueError, match="groups has 179 entries but X has 180 samples"
+    ):
         _fit(name, X, U, g[:-1])
 
 
@@ -220,7 +226,10 @@ def test_groups_of_wrong_length_at_score(name, toy, fitted):
 @pytest.mark.parametrize("name", GROUPED)
 def test_groups_not_1d(name, toy):
     X, U, g = toy
-    with pytest.raises(ValueError, match=re.escape("groups must be 1-D, got an array of shape (180, 1)")):
+    with pytest.raises(
+        ValueError,
+        match=re.escape("groups must be 1-D, got an array of shape (180, 1)"),
+    ):
         _fit(name, X, U, g[:, None])
 
 
@@ -229,7 +238,10 @@ def test_group_with_one_sample(name, toy):
     X, U, g = toy
     g = g.copy()
     g[0] = 7
-    with pytest.raises(ValueError, match=r"group 7 has 1 sample\(s\); the parametric model needs at least 2"):
+    with pytest.raises(
+        ValueError,
+        match=r"group 7 has 1 sample\(s\); the parametric model needs at least 2",
+    ):
         _fit(name, X, U, g)
 
 
@@ -238,7 +250,9 @@ def test_group_smaller_than_its_basis(name, toy):
     X, U, g = toy
     g = g.copy()
     g[:5] = 7
-    with pytest.raises(ValueError, match=r"group 7 has 5 sample\(s\), fewer than the 9 basis functions"):
+    with pytest.raises(
+        ValueError, match=r"group 7 has 5 sample\(s\), fewer than the 9 basis functions"
+    ):
         _fit(name, X, U, g)
 
 
@@ -246,7 +260,10 @@ def test_group_too_small_for_local_linear(toy):
     X, U, g = toy
     g = g.copy()
     g[:3] = 7  # a local linear model in 2-D needs n_features + 2 = 4
-    with pytest.raises(ValueError, match=r"group 7 has 3 sample\(s\); the local_linear model needs at least 4"):
+    with pytest.raises(
+        ValueError,
+        match=r"group 7 has 3 sample\(s\); the local_linear model needs at least 4",
+    ):
         _nullspace(model="local_linear").fit(X, U, g)
 
 
@@ -261,7 +278,9 @@ def test_string_group_label_named_plainly(toy):
 def test_unseen_task_space_too_small_at_score(toy, fitted):
     # score() refits step 1 on an unseen task space: the error names it.
     X, U, _ = toy
-    with pytest.raises(ValueError, match=r"group 5 has 3 sample\(s\), fewer than the 9 basis"):
+    with pytest.raises(
+        ValueError, match=r"group 5 has 3 sample\(s\), fewer than the 9 basis"
+    ):
         fitted["two_step"].score(X[:3], U[:3], np.full(3, 5))
 
 
@@ -322,7 +341,9 @@ def test_all_sample_weights_zero(toy):
 
 def test_negative_sample_weights(toy):
     X, U, _ = toy
-    with pytest.raises(ValueError, match="Negative values in data passed to `sample_weight`"):
+    with pytest.raises(
+        ValueError, match="Negative values in data passed to `sample_weight`"
+    ):
         _policy().fit(X, U, sample_weight=-np.ones(len(X)))
 
 
@@ -383,7 +404,9 @@ INVALID = [
 def test_invalid_parameter(cls, params, param, toy):
     X, U, g = toy
     est = cls(**params)
-    with pytest.raises(InvalidParameterError, match=f"The '{param}' parameter of {cls.__name__}"):
+    with pytest.raises(
+        InvalidParameterError, match=f"The '{param}' parameter of {cls.__name__}"
+    ):
         if cls in (RBFFeatures,):
             est.fit(X)
         elif cls is ConstraintConsistentPolicy:
@@ -394,13 +417,17 @@ def test_invalid_parameter(cls, params, param, toy):
 
 def test_rbf_grid_needs_a_perfect_power(toy):
     X, _, _ = toy
-    with pytest.raises(ValueError, match=r"needs n_centers to be k \*\* n_features; n_centers=10"):
+    with pytest.raises(
+        ValueError, match=r"needs n_centers to be k \*\* n_features; n_centers=10"
+    ):
         RBFFeatures(10, centers="grid").fit(X)
 
 
 def test_rbf_kmeans_needs_enough_samples(toy):
     X, _, _ = toy
-    with pytest.raises(ValueError, match=r"n_centers=36 needs at least as many samples, got 10"):
+    with pytest.raises(
+        ValueError, match=r"n_centers=36 needs at least as many samples, got 10"
+    ):
         RBFFeatures(36).fit(X[:10])
 
 

@@ -32,7 +32,9 @@ def test_normalised_features_match_formula_and_sum_to_one():
 
 
 def test_far_points_stay_finite():
-    rbf = RBFFeatures(4, centers="grid", width=0.01).fit(np.array([[0.0, 0.0], [1.0, 1.0]]))
+    rbf = RBFFeatures(4, centers="grid", width=0.01).fit(
+        np.array([[0.0, 0.0], [1.0, 1.0]])
+    )
     phi = rbf.transform(np.array([[100.0, -100.0]]))
     assert np.isfinite(phi).all() and phi.sum() == pytest.approx(1.0)
 
@@ -43,4 +45,6 @@ def test_grid_needs_a_perfect_power():
 
 
 def test_linear_features():
-    np.testing.assert_array_equal(LinearFeatures().fit_transform([[1.0, 2.0]]), [[1.0, 2.0, 1.0]])
+    np.testing.assert_array_equal(
+        LinearFeatures().fit_transform([[1.0, 2.0]]), [[1.0, 2.0, 1.0]]
+    )

@@ -35,7 +35,14 @@ def test_bench_step1_robustness_smoke(tmp_path):
     assert len(rows) == 2 * (2 + 2 + 3 + 3)
     assert set(rows.kind) == set(bench.KINDS)
     assert set(rows.config) == {bench.ALIASES["toolbox"], bench.ALIASES["auto"]}
-    for col in ["e_ns", "e1", "e1_optimum", "n_iter", "time_per_group", "cpu_time_per_group"]:
+    for col in [
+        "e_ns",
+        "e1",
+        "e1_optimum",
+        "n_iter",
+        "time_per_group",
+        "cpu_time_per_group",
+    ]:
         assert np.isfinite(rows[col]).all(), col
     # the truth-started optimum of each objective is a real minimum: no
     # solver configuration gets far below it
@@ -49,7 +56,11 @@ def test_bench_step1_robustness_smoke(tmp_path):
     assert "| configuration | groups at E_ns<1e-3 |" in report
     assert "groups at the optimum" in report and "## Overview" in report
     assert " nan " not in report.lower()
-    assert np.isfinite(summary[["median_e_ns", "max_e_ns", "mean_e1", "mean_time"]]).all().all()
+    assert (
+        np.isfinite(summary[["median_e_ns", "max_e_ns", "mean_e1", "mean_time"]])
+        .all()
+        .all()
+    )
 
 
 STEP1_SCRIPT = SCRIPT.parent / "bench_step1.py"
@@ -59,13 +70,36 @@ def test_bench_step1_smoke(tmp_path):
     spec = importlib.util.spec_from_file_location("bench_step1", STEP1_SCRIPT)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    df, defaults, memory, text = bench.main([
-        "--sizes", "200", "400", "--centers", "4", "--max-iter", "50", "--budget", "5",
-        "--default-sizes", "300", "--memory-n", "500", "--memory-centers", "4",
-        "--memory-iter", "2", "--out-dir", str(tmp_path),
-    ])
-    for name in ["step1_scale.csv", "step1_scale_default_fit.csv", "step1_scale_memory.csv",
-                 "step1_scale.md", "step1_scale.png"]:
+    df, defaults, memory, text = bench.main(
+        [
+            "--sizes",
+            "200",
+            "400",
+            "--centers",
+            "4",
+            "--max-iter",
+            "50",
+            "--budget",
+            "5",
+            "--default-sizes",
+            "300",
+            "--memory-n",
+            "500",
+            "--memory-centers",
+            "4",
+            "--memory-iter",
+            "2",
+            "--out-dir",
+            str(tmp_path),
+        ]
+    )
+    for name in [
+        "step1_scale.csv",
+        "step1_scale_default_fit.csv",
+        "step1_scale_memory.csv",
+        "step1_scale.md",
+        "step1_scale.png",
+    ]:
         assert (tmp_path / name).is_file(), name
     assert set(df.method) == {"ours", "floor", "fd_lm", "loop"}
     assert len(df) == 2 * 4
@@ -91,11 +125,15 @@ def _load_compare():
     return module
 
 
-@pytest.mark.skipif(not (_reference_dir() / "data_linear.csv").is_file(),
-                    reason="shared toolbox reference data not available")
+@pytest.mark.skipif(
+    not (_reference_dir() / "data_linear.csv").is_file(),
+    reason="shared toolbox reference data not available",
+)
 def test_compare_toolbox_smoke(tmp_path):
     compare = _load_compare()
-    paths = compare.compare(str(_reference_dir()), str(tmp_path), repeats=1, variants=False)
+    paths = compare.compare(
+        str(_reference_dir()), str(tmp_path), repeats=1, variants=False
+    )
     md, csv = Path(paths["md"]), Path(paths["csv"])
     assert md.is_file() and csv.is_file()
     df = pd.read_csv(csv)

@@ -5,7 +5,6 @@ import sys
 
 import numpy as np
 import pandas as pd
-import pytest
 
 from sklearn_nullspace import __main__ as cli
 from sklearn_nullspace.__main__ import main
@@ -18,13 +17,36 @@ def test_fit_then_predict_round_trip(tmp_path, capsys):
     data.frame.to_csv(csv, index=False)
     state, action = list(data.X.columns), list(data.U.columns)
     model = tmp_path / "model.joblib"
-    assert main(["fit", str(csv), "--state", ",".join(state), "--action", ",".join(action),
-                 "--group", "group", "--rbf", "9", "--policy-rbf", "9", "-o", str(model)]) == 0
+    assert (
+        main(
+            [
+                "fit",
+                str(csv),
+                "--state",
+                ",".join(state),
+                "--action",
+                ",".join(action),
+                "--group",
+                "group",
+                "--rbf",
+                "9",
+                "--policy-rbf",
+                "9",
+                "-o",
+                str(model),
+            ]
+        )
+        == 0
+    )
     assert "consistency score" in capsys.readouterr().out
     out = tmp_path / "out.csv"
-    assert main(["predict", str(model), str(csv), "--group", "group", "-o", str(out)]) == 0
+    assert (
+        main(["predict", str(model), str(csv), "--group", "group", "-o", str(out)]) == 0
+    )
     pred = pd.read_csv(out)
-    assert list(pred.columns) == [f"pi_{a}" for a in action] + [f"ns_{a}" for a in action]
+    assert list(pred.columns) == [f"pi_{a}" for a in action] + [
+        f"ns_{a}" for a in action
+    ]
     assert np.isfinite(pred.to_numpy()).all() and len(pred) == len(data.frame)
     # The learnt policy beats predicting zero on this noise-free toy.
     pi = pred[[f"pi_{a}" for a in action]].to_numpy()
@@ -35,8 +57,20 @@ def test_fit_names_missing_columns(tmp_path):
     csv = tmp_path / "demos.csv"
     pd.DataFrame({"x1": [0.0], "u1": [1.0]}).to_csv(csv, index=False)
     try:
-        main(["fit", str(csv), "--state", "x1,x2", "--action", "u1", "--group", "g",
-              "-o", str(tmp_path / "m.joblib")])
+        main(
+            [
+                "fit",
+                str(csv),
+                "--state",
+                "x1,x2",
+                "--action",
+                "u1",
+                "--group",
+                "g",
+                "-o",
+                str(tmp_path / "m.joblib"),
+            ]
+        )
     except SystemExit as exc:
         assert "x2" in str(exc) and "'g'" in str(exc)
     else:
@@ -45,10 +79,13 @@ def test_fit_names_missing_columns(tmp_path):
 
 def test_package_imports_neither_matplotlib_nor_tqdm():
     # Both are optional extras (plots, the paper's progress bars).
-    code = ("import sys, sklearn_nullspace, sklearn_nullspace.__main__; "
-            "print('matplotlib' in sys.modules, 'tqdm' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    code = (
+        "import sys, sklearn_nullspace, sklearn_nullspace.__main__; "
+        "print('matplotlib' in sys.modules, 'tqdm' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
     assert out.stdout.strip() == "False False"
 
 

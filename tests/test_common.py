@@ -29,7 +29,9 @@ def _rbf():
 
 
 def _nullspace():
-    return NullspaceComponentRegressor(_rbf(), n_restarts=1, max_iter=50, random_state=0)
+    return NullspaceComponentRegressor(
+        _rbf(), n_restarts=1, max_iter=50, random_state=0
+    )
 
 
 ESTIMATORS = [

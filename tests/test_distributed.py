@@ -4,9 +4,9 @@ import joblib
 import numpy as np
 import pytest
 
+from paper._common import run_parallel
 from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
 from sklearn_nullspace.datasets import make_planar_arm
-from paper._common import run_parallel
 
 distributed = pytest.importorskip("distributed")
 
@@ -30,22 +30,29 @@ def test_fit_on_dask_equals_sequential(client):
     data = make_planar_arm(n_trajectories=8, n_steps=20, random_state=0)
 
     def fit():
-        est = NullspaceComponentRegressor(RBFFeatures(9), max_iter=40, n_jobs=2, random_state=0)
+        est = NullspaceComponentRegressor(
+            RBFFeatures(9), max_iter=40, n_jobs=2, random_state=0
+        )
         return est.fit(data.X, data.U, groups=data.groups)
 
     with joblib.parallel_config(backend="sequential"):
         reference = fit()
-    with distributed.get_task_stream(client) as stream, joblib.parallel_config(backend="dask"):
+    with (
+        distributed.get_task_stream(client) as stream,
+        joblib.parallel_config(backend="dask"),
+    ):
         on_dask = fit()
     assert len(stream.data) > 0  # the LM runs did go through the cluster
     # every LM run uses one BLAS thread, so the results are the same bit for bit
-    np.testing.assert_array_equal(on_dask.predict(data.X, data.groups),
-                                  reference.predict(data.X, data.groups))
+    np.testing.assert_array_equal(
+        on_dask.predict(data.X, data.groups), reference.predict(data.X, data.groups)
+    )
     np.testing.assert_array_equal(on_dask.n_iter_, reference.n_iter_)
 
 
 def test_experiment_trials_on_dask(client):
     with joblib.parallel_config(backend="dask"):
-        out = run_parallel(_square, [{"x": i} for i in range(5)], n_jobs=2, desc="t",
-                           progress=False)
+        out = run_parallel(
+            _square, [{"x": i} for i in range(5)], n_jobs=2, desc="t", progress=False
+        )
     assert out == [0, 1, 4, 9, 16]

@@ -23,7 +23,9 @@ def test_residual_gradient_matches_finite_differences(eps2):
     for j in range(3):
         step = np.zeros(3)
         step[j] = h
-        fd = (e1_residuals(V + step, U, eps2)[0] - e1_residuals(V - step, U, eps2)[0]) / (2 * h)
+        fd = (
+            e1_residuals(V + step, U, eps2)[0] - e1_residuals(V - step, U, eps2)[0]
+        ) / (2 * h)
         np.testing.assert_allclose(G[:, j], fd, rtol=1e-6, atol=1e-8)
 
 
@@ -50,7 +52,10 @@ def test_jacobian_rows_match_finite_differences_in_weights():
         dW = np.zeros(W.size)
         dW[k] = h
         dW = dW.reshape(W.shape)
-        fd = (e1_residuals(F @ (W + dW).T, U, 0.0)[0] - e1_residuals(F @ (W - dW).T, U, 0.0)[0]) / (2 * h)
+        fd = (
+            e1_residuals(F @ (W + dW).T, U, 0.0)[0]
+            - e1_residuals(F @ (W - dW).T, U, 0.0)[0]
+        ) / (2 * h)
         np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-7)
 
 
@@ -60,8 +65,14 @@ def test_gram_and_rhs_match_explicit_jacobian(chunk_size):
     G, F = rng.normal(size=(40, 3)), rng.normal(size=(40, 6))
     w, r = rng.uniform(0.1, 2, 40), rng.normal(size=40)
     J = np.stack([np.kron(g, f) for g, f in zip(G, F)])
-    np.testing.assert_allclose(khatri_rao_gram(G, F, w, chunk_size=chunk_size), J.T @ (w[:, None] * J), atol=1e-12)
-    np.testing.assert_allclose(khatri_rao_rhs(G, F, r, w).ravel(), J.T @ (w * r), atol=1e-12)
+    np.testing.assert_allclose(
+        khatri_rao_gram(G, F, w, chunk_size=chunk_size),
+        J.T @ (w[:, None] * J),
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        khatri_rao_rhs(G, F, r, w).ravel(), J.T @ (w * r), atol=1e-12
+    )
 
 
 def test_orthonormal_round_trip_and_cut_off():
@@ -85,7 +96,9 @@ def test_lm_reaches_zero_residual_solution_from_nearby():
     ns = F @ C_true.T
     perp = np.column_stack([-ns[:, 1], ns[:, 0]]) * rng.uniform(-2, 2, (200, 1))
     U = ns + perp
-    res = levenberg_marquardt_e1(F, U, C_true + 0.05 * rng.normal(size=C_true.shape), max_iter=100)
+    res = levenberg_marquardt_e1(
+        F, U, C_true + 0.05 * rng.normal(size=C_true.shape), max_iter=100
+    )
     assert res.converged
     assert res.e1 < 1e-20
     np.testing.assert_allclose(res.coef, C_true, atol=1e-8)
@@ -162,14 +175,18 @@ def test_matrix_penalty_solution_is_stationary():
         dC = np.zeros(res.coef.size)
         dC[k] = h
         dC = dC.reshape(res.coef.shape)
-        grad[k] = (_objective(Q, U, res.coef + dC, P) - _objective(Q, U, res.coef - dC, P)) / (2 * h)
+        grad[k] = (
+            _objective(Q, U, res.coef + dC, P) - _objective(Q, U, res.coef - dC, P)
+        ) / (2 * h)
     # relative to the gradient at the start, which is far from zero
     grad0 = np.zeros(res.coef.size)
     for k in range(res.coef.size):
         dC = np.zeros(res.coef.size)
         dC[k] = h
         dC = dC.reshape(res.coef.shape)
-        grad0[k] = (_objective(Q, U, C0 + dC, P) - _objective(Q, U, C0 - dC, P)) / (2 * h)
+        grad0[k] = (_objective(Q, U, C0 + dC, P) - _objective(Q, U, C0 - dC, P)) / (
+            2 * h
+        )
     assert np.linalg.norm(grad) < 1e-4 * np.linalg.norm(grad0)
 
 
@@ -196,7 +213,9 @@ def test_damped_step_fallback_solves_the_symmetric_system():
     grad = rng.normal(size=5)
     step = _damped_step(np.triu(full), grad, 0.5)
     A = full + 0.5 * np.eye(5)
-    np.testing.assert_allclose(step, -np.linalg.lstsq(A, grad, rcond=None)[0], rtol=1e-10)
+    np.testing.assert_allclose(
+        step, -np.linalg.lstsq(A, grad, rcond=None)[0], rtol=1e-10
+    )
 
 
 def test_matrix_penalty_keeps_the_hessian_upper_triangular(monkeypatch):

@@ -4,7 +4,11 @@ import numpy as np
 import pytest
 
 from sklearn_nullspace import ConstraintConsistentPolicy, LocalLinearRegressor
-from sklearn_nullspace._local import LocalLinearMixture, place_centers, receptive_weights
+from sklearn_nullspace._local import (
+    LocalLinearMixture,
+    place_centers,
+    receptive_weights,
+)
 
 
 def test_every_training_state_is_covered_by_a_centre():
@@ -41,7 +45,9 @@ def test_sample_weight_acts_like_repeated_rows():
     U = np.column_stack([np.cos(X[:, 0]), X[:, 1] ** 2])
     repeats = rng.integers(1, 3, size=len(X))
     weighted = LocalLinearRegressor(0.3).fit(X, U, sample_weight=repeats)
-    repeated = LocalLinearRegressor(0.3).fit(np.repeat(X, repeats, 0), np.repeat(U, repeats, 0))
+    repeated = LocalLinearRegressor(0.3).fit(
+        np.repeat(X, repeats, 0), np.repeat(U, repeats, 0)
+    )
     Xt = rng.uniform(-1, 1, size=(50, 2))
     np.testing.assert_allclose(weighted.predict(Xt), repeated.predict(Xt), rtol=1e-8)
 

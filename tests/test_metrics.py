@@ -42,10 +42,14 @@ def test_constrained_error_ignores_hidden_directions():
     N = np.broadcast_to(np.diag([0.0, 1.0]), (3, 2, 2))
     wrong_in_hidden = pi + [[5.0, 0.0]]
     assert constrained_policy_error(pi, wrong_in_hidden, N) == 0.0
-    assert unconstrained_policy_error(pi, wrong_in_hidden) == pytest.approx(25.0 / pi.var(0).sum())
+    assert unconstrained_policy_error(pi, wrong_in_hidden) == pytest.approx(
+        25.0 / pi.var(0).sum()
+    )
     # Normalised by the variance of pi, not of N pi (the toolbox convention).
     shifted = pi + [[0.0, 1.0]]
-    assert constrained_policy_error(pi, shifted, N) == pytest.approx(1.0 / pi.var(0).sum())
+    assert constrained_policy_error(pi, shifted, N) == pytest.approx(
+        1.0 / pi.var(0).sum()
+    )
 
 
 def test_inconsistency_zero_for_consistent_policy():
@@ -59,6 +63,8 @@ def test_shape_mismatch_is_named():
     with pytest.raises(ValueError, match="same shape"):
         nullspace_error(np.zeros((3, 2)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match="N must have shape"):
-        constrained_policy_error(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 3, 3)))
+        constrained_policy_error(
+            np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 3, 3))
+        )
     with pytest.raises(ValueError, match="zero variance"):
         nullspace_error(np.ones((3, 2)), np.zeros((3, 2)))

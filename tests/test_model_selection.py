@@ -75,7 +75,11 @@ def problem():
     train = make_toy(10, 15, policy="linear", n_constraints=3, random_state=0)
     # New trajectories under the same constraints and policy.
     test = make_toy(
-        10, 15, policy="linear", n_constraints=3, constraints=train.constraints,
+        10,
+        15,
+        policy="linear",
+        n_constraints=3,
+        constraints=train.constraints,
         random_state=100,
     )
     true_error = []
@@ -92,7 +96,10 @@ def problem():
 
 def _check_choice(gs, true_error):
     chosen = SETTINGS.index(
-        (gs.best_params_["nullspace__basis__n_centers"], gs.best_params_["nullspace__basis__width"])
+        (
+            gs.best_params_["nullspace__basis__n_centers"],
+            gs.best_params_["nullspace__basis__width"],
+        )
     )
     scores = gs.cv_results_["mean_test_score"]
     assert np.isfinite(scores).all()
@@ -123,7 +130,9 @@ def test_grid_search_over_task_space_folds(problem):
     est = clone(_learner()).set_params(**gs.cv_results_["params"][gs.best_index_])
     est.fit(train.X[train_idx], train.U[train_idx], train.groups[train_idx])
     expected = est.score(train.X[test_idx], train.U[test_idx], train.groups[test_idx])
-    assert gs.cv_results_["split0_test_score"][gs.best_index_] == pytest.approx(expected)
+    assert gs.cv_results_["split0_test_score"][gs.best_index_] == pytest.approx(
+        expected
+    )
 
 
 def test_grid_search_over_trajectory_folds(problem):
@@ -131,7 +140,9 @@ def test_grid_search_over_trajectory_folds(problem):
     with sklearn.config_context(enable_metadata_routing=True):
         est = _learner()
         est.set_fit_request(groups="task_space").set_score_request(groups="task_space")
-        gs = GridSearchCV(est, PARAM_GRID, cv=GroupKFold(n_splits=3), error_score="raise", n_jobs=1)
+        gs = GridSearchCV(
+            est, PARAM_GRID, cv=GroupKFold(n_splits=3), error_score="raise", n_jobs=1
+        )
         gs.fit(train.X, train.U, groups=train.trajectory, task_space=train.groups)
     _check_choice(gs, true_error)
     assert gs.best_estimator_.groups_.tolist() == [0, 1, 2]

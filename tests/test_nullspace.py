@@ -6,9 +6,9 @@ import pytest
 import sklearn_nullspace._e1 as e1
 import sklearn_nullspace._search as search
 import sklearn_nullspace._starts as starts
+from sklearn_nullspace import LinearFeatures, NullspaceComponentRegressor
 from sklearn_nullspace._lm import Orthonormal
 from sklearn_nullspace._penalties import curvature_gram
-from sklearn_nullspace import LinearFeatures, NullspaceComponentRegressor
 from sklearn_nullspace.metrics import nullspace_error
 
 
@@ -22,11 +22,17 @@ def test_local_differences_recover_ns_under_constant_constraint(attractor_demos)
     assert nullspace_error(d["ns"][mask], estimate) < 1e-3 * direct
 
 
-def test_local_differences_blocks_do_not_change_the_result(attractor_demos, monkeypatch):
+def test_local_differences_blocks_do_not_change_the_result(
+    attractor_demos, monkeypatch
+):
     d = attractor_demos
     whole = starts.local_nullspace_targets(d["X"], d["U"], rank=1)
-    monkeypatch.setattr(starts, "_NEIGHBOUR_BLOCK", 37 * 30)  # 37 samples of 30 neighbours
-    np.testing.assert_array_equal(starts.local_nullspace_targets(d["X"], d["U"], rank=1), whole)
+    monkeypatch.setattr(
+        starts, "_NEIGHBOUR_BLOCK", 37 * 30
+    )  # 37 samples of 30 neighbours
+    np.testing.assert_array_equal(
+        starts.local_nullspace_targets(d["X"], d["U"], rank=1), whole
+    )
 
 
 def test_exact_start_skips_restarts(attractor_demos, monkeypatch):
@@ -73,13 +79,17 @@ def test_anchor_recovers_multidimensional_nullspace():
     from sklearn_nullspace import LinearFeatures
 
     X, U, ns = _two_dimensional_nullspace_demos(2)
-    plain = NullspaceComponentRegressor(LinearFeatures(), init="direct", n_restarts=0).fit(X, U)
+    plain = NullspaceComponentRegressor(
+        LinearFeatures(), init="direct", n_restarts=0
+    ).fit(X, U)
     anchored = NullspaceComponentRegressor(LinearFeatures(), anchor=1e-3).fit(X, U)
     assert nullspace_error(ns, plain.predict(X)) > 1e-3
     assert nullspace_error(ns, anchored.predict(X)) < 1e-6
     # The bias towards the direct fit grows with the anchor weight (~ mu^2).
     strong = NullspaceComponentRegressor(LinearFeatures(), anchor=0.1).fit(X, U)
-    assert nullspace_error(ns, strong.predict(X)) > 100 * nullspace_error(ns, anchored.predict(X))
+    assert nullspace_error(ns, strong.predict(X)) > 100 * nullspace_error(
+        ns, anchored.predict(X)
+    )
 
 
 def test_curvature_gram_is_the_summed_squared_hessian():
@@ -95,7 +105,9 @@ def test_curvature_gram_is_the_summed_squared_hessian():
     W = rng.normal(size=(3, 6))  # weights on (1, x1, x2, x1^2, x1 x2, x2^2)
     C = ortho.from_weights(W)
     hess_sq = ((2 * W[:, 3]) ** 2 + 2 * W[:, 4] ** 2 + (2 * W[:, 5]) ** 2).sum()
-    np.testing.assert_allclose(np.einsum("ij,jk,ik->", C, P, C), len(X) * hess_sq, rtol=1e-5)
+    np.testing.assert_allclose(
+        np.einsum("ij,jk,ik->", C, P, C), len(X) * hess_sq, rtol=1e-5
+    )
 
 
 def test_default_smoothing_beats_none_on_planar_task_space():
@@ -129,11 +141,15 @@ def test_escape_leaves_a_wrong_way_local_minimum(seed, group, monkeypatch):
     X, U, ns = d.X[mask], d.U[mask], d.ns[mask]
 
     def fit():
-        est = NullspaceComponentRegressor(RBFFeatures(36, centers="grid"), random_state=seed)
+        est = NullspaceComponentRegressor(
+            RBFFeatures(36, centers="grid"), random_state=seed
+        )
         return est.fit(X, U)
 
     with_escape = fit()
-    monkeypatch.setattr(search, "escape", lambda problems, escapes, results, *a, **k: results)
+    monkeypatch.setattr(
+        search, "escape", lambda problems, escapes, results, *a, **k: results
+    )
     without = fit()
     assert with_escape.training_error_[0] < 0.05 * without.training_error_[0]
     assert nullspace_error(ns, with_escape.predict(X)) < 1e-3

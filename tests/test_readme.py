@@ -19,7 +19,10 @@ def test_readme_python_snippets_run():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         for block in blocks:  # later snippets use names from earlier ones
-            if "distributed" in block and importlib.util.find_spec("distributed") is None:
+            if (
+                "distributed" in block
+                and importlib.util.find_spec("distributed") is None
+            ):
                 continue  # the Dask snippet needs the optional dask extra
             exec(compile(block, str(README), "exec"), namespace)
     assert namespace["search"].best_params_

@@ -7,11 +7,10 @@ import warnings
 import numpy as np
 import pytest
 
-from sklearn_nullspace import RBFFeatures, _basis
+from sklearn_nullspace import RBFFeatures, _basis, _penalties
 from sklearn_nullspace._lm import Orthonormal, khatri_rao_gram
-from sklearn_nullspace import _penalties
-from sklearn_nullspace._starts import local_nullspace_targets
 from sklearn_nullspace._policy import consistent_least_squares
+from sklearn_nullspace._starts import local_nullspace_targets
 
 
 def test_orthonormal_in_place_matches_copy():
@@ -25,7 +24,9 @@ def test_orthonormal_in_place_matches_copy():
     assert in_place.rank == plain.rank == 5
     assert np.shares_memory(in_place.Q, buffer)
     np.testing.assert_allclose(in_place.Q, plain.Q, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(in_place.Q.T @ (w[:, None] * in_place.Q), np.eye(5), atol=1e-10)
+    np.testing.assert_allclose(
+        in_place.Q.T @ (w[:, None] * in_place.Q), np.eye(5), atol=1e-10
+    )
 
 
 def test_gram_upper_only_is_the_upper_triangle():
@@ -76,7 +77,9 @@ def test_ccl_normal_equations_match_the_tsqr_factor(alpha):
     V = rng.normal(size=(700, 3)) + X @ rng.normal(size=(3, 3))
     w = np.exp(-np.sum(X**2, axis=1))
     qr_coef, qr_alpha = _ConsistentFactor(F, V, w, chunk_size=128).solve(alpha)
-    gram_coef, gram_alpha = _ConsistentFactor(F, V, w, chunk_size=128, gram=True).solve(alpha)
+    gram_coef, gram_alpha = _ConsistentFactor(F, V, w, chunk_size=128, gram=True).solve(
+        alpha
+    )
     np.testing.assert_allclose(gram_alpha, qr_alpha, rtol=1e-8)
     np.testing.assert_allclose(gram_coef, qr_coef, rtol=1e-9, atol=1e-12)
 
@@ -93,7 +96,9 @@ def test_curvature_gram_in_row_blocks_equals_one_block(monkeypatch):
     monkeypatch.setattr(_penalties, "CHUNK_SIZE", 7)
     blocks = _penalties.curvature_gram(rbf.transform, X, ortho)
     assert np.abs(whole).max() > 0
-    np.testing.assert_allclose(blocks, whole, rtol=1e-5, atol=1e-6 * np.abs(whole).max())
+    np.testing.assert_allclose(
+        blocks, whole, rtol=1e-5, atol=1e-6 * np.abs(whole).max()
+    )
 
 
 def test_whole_fit_memory_stays_near_one_feature_matrix():
@@ -105,10 +110,12 @@ def test_whole_fit_memory_stays_near_one_feature_matrix():
     from sklearn_nullspace.datasets import make_planar_arm
 
     n, m = 40_000, 100
-    data = make_planar_arm(n_trajectories=math.ceil(n / 40), task_spaces=("xy",),
-                           random_state=0)
-    est = NullspaceComponentRegressor(RBFFeatures(m, random_state=0), max_iter=3,
-                                      random_state=0)
+    data = make_planar_arm(
+        n_trajectories=math.ceil(n / 40), task_spaces=("xy",), random_state=0
+    )
+    est = NullspaceComponentRegressor(
+        RBFFeatures(m, random_state=0), max_iter=3, random_state=0
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         tracemalloc.start()
@@ -126,4 +133,6 @@ def test_predictions_in_row_blocks_are_exact(monkeypatch):
     coef = np.random.default_rng(4).normal(size=(3, 10))
     whole = rbf.transform(X) @ coef.T
     monkeypatch.setattr(_basis, "_TRANSFORM_BLOCK", 7)
-    np.testing.assert_allclose(_basis.linear_in_features(rbf, X, coef), whole, rtol=1e-12)
+    np.testing.assert_allclose(
+        _basis.linear_in_features(rbf, X, coef), whole, rtol=1e-12
+    )

@@ -80,7 +80,9 @@ ESTIMATORS = {
     "nullspace": _nullspace,
     "nullspace_local": lambda: _nullspace(model="local_linear", sigma2=1.0),
     "policy": lambda: ConstraintConsistentPolicy(RBFFeatures(9, random_state=0)),
-    "policy_local": lambda: ConstraintConsistentPolicy(model="local_linear", sigma2=1.0),
+    "policy_local": lambda: ConstraintConsistentPolicy(
+        model="local_linear", sigma2=1.0
+    ),
     "two_step": _two_step,
 }
 
@@ -189,18 +191,27 @@ def test_grid_search_routes_groups(toy):
     # task-space labels of the fold passed to fit and to score.
     params = gs.cv_results_["params"][0]
     for k, (train, test) in enumerate(cv.split(X, U, traj)):
-        est_k = clone(_two_step()).set_params(**params).fit(X[train], U[train], g[train])
+        est_k = (
+            clone(_two_step()).set_params(**params).fit(X[train], U[train], g[train])
+        )
         expected = est_k.score(X[test], U[test], g[test])
-        assert gs.cv_results_[f"split{k}_test_score"][0] == pytest.approx(expected, rel=1e-12)
+        assert gs.cv_results_[f"split{k}_test_score"][0] == pytest.approx(
+            expected, rel=1e-12
+        )
 
 
 def test_grid_search_over_task_spaces(toy):
     # GroupKFold over the task spaces themselves: the held-out task space has
     # no step-1 model, and score() refits one on it.
     X, U, g, _ = toy
-    grid = {"nullspace__basis__n_centers": [4, 9], "nullspace__basis__width": [0.5, 2.0]}
+    grid = {
+        "nullspace__basis__n_centers": [4, 9],
+        "nullspace__basis__width": [0.5, 2.0],
+    }
     with sklearn.config_context(enable_metadata_routing=True):
-        gs = GridSearchCV(_two_step(), grid, cv=GroupKFold(n_splits=2), error_score="raise")
+        gs = GridSearchCV(
+            _two_step(), grid, cv=GroupKFold(n_splits=2), error_score="raise"
+        )
         gs.fit(X, U, groups=g)
         assert np.isfinite(gs.cv_results_["mean_test_score"]).all()
         assert gs.best_estimator_.groups_.tolist() == [0, 1]
@@ -211,8 +222,9 @@ def test_cross_validate_with_params(toy):
     X, U, g, _ = toy
     pipe = make_pipeline(StandardScaler(), _two_step())
     with sklearn.config_context(enable_metadata_routing=True):
-        res = cross_validate(pipe, X, U, cv=GroupKFold(2), params={"groups": g},
-                             error_score="raise")
+        res = cross_validate(
+            pipe, X, U, cv=GroupKFold(2), params={"groups": g}, error_score="raise"
+        )
     assert np.isfinite(res["test_score"]).all()
 
 
@@ -228,8 +240,12 @@ def test_dataframe_input_sets_feature_names(name):
     assert est.n_features_in_ == 2
     as_array = _fit(ESTIMATORS[name](), X.to_numpy(), U.to_numpy(), g.to_numpy())
     with warnings.catch_warnings():
-        warnings.simplefilter("error", UserWarning)  # "X does not have valid feature names"
-        for a, b in zip(_predictions(est, X, g), _predictions(as_array, X.to_numpy(), g.to_numpy())):
+        warnings.simplefilter(
+            "error", UserWarning
+        )  # "X does not have valid feature names"
+        for a, b in zip(
+            _predictions(est, X, g), _predictions(as_array, X.to_numpy(), g.to_numpy())
+        ):
             assert_array_equal(np.asarray(a), b)
     with pytest.raises(ValueError, match="feature names"):
         _predictions(est, X[["x2", "x1"]], g)
@@ -259,7 +275,9 @@ def test_float32_input(name, toy):
     ref = _fit(ESTIMATORS[name](), X32.astype(np.float64), U32.astype(np.float64), g)
     # (RBFFeatures alone runs k-means in float32, as KMeans does.)
     rtol = 1e-5 if name == "rbf" else 1e-10
-    for a, b in zip(_predictions(est, X32, g), _predictions(ref, X32.astype(np.float64), g)):
+    for a, b in zip(
+        _predictions(est, X32, g), _predictions(ref, X32.astype(np.float64), g)
+    ):
         assert np.isfinite(a).all()
         assert_allclose(a, b, rtol=rtol, atol=1e-12)
 
@@ -275,6 +293,7 @@ def test_float32_scores(toy):
 
 def test_same_random_state_same_result_for_any_n_jobs(toy):
     X, U, g, _ = toy
+
     # Default (k-means) basis seeded from the estimator and several restarts.
     def make(n_jobs, seed=3):
         return NullspaceComponentRegressor(
@@ -297,12 +316,15 @@ def test_same_random_state_same_result_for_any_n_jobs(toy):
 
 def test_two_step_same_random_state_for_any_n_jobs(toy):
     X, U, g, _ = toy
+
     def make(n_jobs):
         return TwoStepNullspaceLearner(
-            NullspaceComponentRegressor(RBFFeatures(9), n_restarts=2, max_iter=40,
-                                        n_jobs=n_jobs, random_state=0),
+            NullspaceComponentRegressor(
+                RBFFeatures(9), n_restarts=2, max_iter=40, n_jobs=n_jobs, random_state=0
+            ),
             ConstraintConsistentPolicy(RBFFeatures(9), random_state=0),
         )
+
     a = make(1).fit(X, U, g)
     b = make(2).fit(X, U, g)
     assert_array_equal(a.predict(X), b.predict(X))

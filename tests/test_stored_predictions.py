@@ -34,4 +34,6 @@ STORED = dict(np.load(DATA / "stored_predictions.npz"))
 def test_predictions_match_the_stored_ones(current, name):
     stored = STORED[name]
     assert current[name].shape == stored.shape
-    np.testing.assert_allclose(current[name], stored, rtol=0, atol=1e-9 * np.abs(stored).max())
+    np.testing.assert_allclose(
+        current[name], stored, rtol=0, atol=1e-9 * np.abs(stored).max()
+    )

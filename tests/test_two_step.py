@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import make_attractor_demos
 from sklearn.linear_model import Ridge
 from sklearn.neighbors import KNeighborsRegressor
 from sklearn.pipeline import make_pipeline
@@ -13,7 +14,6 @@ from sklearn_nullspace import (
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
-from conftest import make_attractor_demos
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -23,7 +23,9 @@ from sklearn_nullspace.metrics import (
 
 def _learner(**kwargs):
     return TwoStepNullspaceLearner(
-        NullspaceComponentRegressor(RBFFeatures(16, centers="grid"), random_state=0, **kwargs),
+        NullspaceComponentRegressor(
+            RBFFeatures(16, centers="grid"), random_state=0, **kwargs
+        ),
         ConstraintConsistentPolicy(RBFFeatures(16, centers="grid")),
     )
 
@@ -34,7 +36,9 @@ def test_two_step_beats_direct_by_ten(attractor_demos):
     ns = est.predict_nullspace(d["X"], d["groups"])
     e_ns = nullspace_error(d["ns"], ns)
     upe = unconstrained_policy_error(d["pi"], est.predict(d["X"]))
-    direct = make_pipeline(RBFFeatures(16, centers="grid"), Ridge(alpha=1e-8)).fit(d["X"], d["U"])
+    direct = make_pipeline(RBFFeatures(16, centers="grid"), Ridge(alpha=1e-8)).fit(
+        d["X"], d["U"]
+    )
     direct_ns = nullspace_error(d["ns"], direct.predict(d["X"]))
     direct_upe = unconstrained_policy_error(d["pi"], direct.predict(d["X"]))
     assert e_ns < 1e-3
@@ -92,7 +96,9 @@ def test_resting_rows_give_no_nan(attractor_demos):
 def test_local_linear_models(attractor_demos):
     d = attractor_demos
     est = TwoStepNullspaceLearner(
-        NullspaceComponentRegressor(model="local_linear", sigma2=1.0, n_restarts=0, random_state=0),
+        NullspaceComponentRegressor(
+            model="local_linear", sigma2=1.0, n_restarts=0, random_state=0
+        ),
         ConstraintConsistentPolicy(model="local_linear", sigma2=1.0),
     ).fit(d["X"], d["U"], d["groups"])
     nsr = est.nullspace_
@@ -115,7 +121,11 @@ def test_convergence_warning_on_iteration_limit(attractor_demos):
     d = attractor_demos
     with pytest.warns(ConvergenceWarning, match="iteration limit"):
         NullspaceComponentRegressor(
-            RBFFeatures(16, centers="grid"), max_iter=2, tol=0.0, n_restarts=0, random_state=0
+            RBFFeatures(16, centers="grid"),
+            max_iter=2,
+            tol=0.0,
+            n_restarts=0,
+            random_state=0,
         ).fit(d["X"], d["U"], d["groups"])
 
 
@@ -150,15 +160,18 @@ def test_alpha_path_equals_separate_fits(attractor_demos, model):
     # select_policy_alpha solves every candidate from one factorisation; each
     # must be the fit with that alpha alone.
     d = attractor_demos
-    policy = ConstraintConsistentPolicy(RBFFeatures(16, centers="grid"), model=model, sigma2=0.5)
+    policy = ConstraintConsistentPolicy(
+        RBFFeatures(16, centers="grid"), model=model, sigma2=0.5
+    )
     alphas = [1e-8, 1e-2, 10.0]
     path = policy._fit_path(d["X"], d["ns"], None, alphas)
     for alpha, fitted in zip(alphas, path):
         alone = ConstraintConsistentPolicy(
             RBFFeatures(16, centers="grid"), model=model, sigma2=0.5, alpha=alpha
         ).fit(d["X"], d["ns"])
-        np.testing.assert_allclose(fitted.predict(d["X"]), alone.predict(d["X"]), rtol=1e-9,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            fitted.predict(d["X"]), alone.predict(d["X"]), rtol=1e-9, atol=1e-12
+        )
     # different penalties give different policies (the copies do not share coef_)
     assert not np.allclose(path[0].predict(d["X"]), path[2].predict(d["X"]))
 
@@ -169,7 +182,9 @@ def _noisy_components(seed, n=2000, noise=0.02):
     rng = np.random.default_rng(seed)
     X = rng.uniform(-1, 1, size=(n, 2))
     pi = np.c_[0.3 - X[:, 0], -0.2 - X[:, 1]]
-    directions = np.array([[1.0, 0.0], [np.cos(1.0), np.sin(1.0)]])[rng.integers(0, 2, n)]
+    directions = np.array([[1.0, 0.0], [np.cos(1.0), np.sin(1.0)]])[
+        rng.integers(0, 2, n)
+    ]
     ns = directions * np.einsum("ij,ij->i", directions, pi)[:, None]
     return X, pi, ns, ns + noise * rng.standard_normal(ns.shape)
 
@@ -181,7 +196,10 @@ def test_norm_weighting_discounts_directions_lost_in_the_error(seed):
     X, pi, ns, V = _noisy_components(seed)
     errors = {
         w: unconstrained_policy_error(
-            pi, ConstraintConsistentPolicy(LinearFeatures(), weighting=w).fit(X, V).predict(X)
+            pi,
+            ConstraintConsistentPolicy(LinearFeatures(), weighting=w)
+            .fit(X, V)
+            .predict(X),
         )
         for w in ("uniform", "norm")
     }
@@ -191,7 +209,9 @@ def test_norm_weighting_discounts_directions_lost_in_the_error(seed):
 def test_norm_weighting_keeps_exact_data_exact():
     X, pi, ns, _ = _noisy_components(0)
     for w in ("uniform", "norm"):
-        est = ConstraintConsistentPolicy(LinearFeatures(), weighting=w, alpha=0.0).fit(X, ns)
+        est = ConstraintConsistentPolicy(LinearFeatures(), weighting=w, alpha=0.0).fit(
+            X, ns
+        )
         np.testing.assert_allclose(est.predict(X), pi, atol=1e-10)
 
 
@@ -211,7 +231,9 @@ def test_step2_is_exact_on_shrunk_components_but_not_on_tilted_ones():
     line = np.einsum("nij,nj->ni", N, rng.standard_normal((n, d)))
     line /= np.linalg.norm(line, axis=1)[:, None]
     shrunk = line * np.einsum("ni,ni->n", line, pi)[:, None]
-    tilt = task[:, :, 0] * np.linalg.norm(shrunk, axis=1)[:, None] * np.tan(np.radians(3))
+    tilt = (
+        task[:, :, 0] * np.linalg.norm(shrunk, axis=1)[:, None] * np.tan(np.radians(3))
+    )
     policy = ConstraintConsistentPolicy(LinearFeatures(), alpha=0.0)
     exact = unconstrained_policy_error(pi, policy.fit(X, shrunk).predict(X))
     tilted = unconstrained_policy_error(pi, policy.fit(X, shrunk + tilt).predict(X))
@@ -242,7 +264,9 @@ def test_several_nullspace_fits_feed_step2_together(attractor_demos):
     V = np.concatenate([f.predict(X, groups) for f in three.nullspace_fits_])
     manual = ConstraintConsistentPolicy(RBFFeatures(16, centers="grid"))
     manual.fit(np.concatenate([X] * 3), V)
-    np.testing.assert_allclose(three.predict(X), manual.predict(X), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        three.predict(X), manual.predict(X), rtol=1e-10, atol=1e-12
+    )
     # Same random_state, same result.
     np.testing.assert_array_equal(make(3).predict(X), three.predict(X))
 

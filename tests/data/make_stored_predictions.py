@@ -44,7 +44,9 @@ def predictions():
         toy = make_toy(policy="linear", n_trajectories=20, random_state=0)
         out |= _two_step(
             toy,
-            NullspaceComponentRegressor(RBFFeatures(36, centers="grid"), random_state=0),
+            NullspaceComponentRegressor(
+                RBFFeatures(36, centers="grid"), random_state=0
+            ),
             ConstraintConsistentPolicy(RBFFeatures(36, centers="grid")),
             "toy",
         )
@@ -55,8 +57,12 @@ def predictions():
             ConstraintConsistentPolicy(RBFFeatures(30, random_state=0), alpha=1e-6),
             "planar",
         )
-        local = NullspaceComponentRegressor(model="local_linear", sigma2=0.5, random_state=0)
-        out["planar_local_ns"] = local.fit(arm.X, arm.U, arm.groups).predict(arm.X, arm.groups)
+        local = NullspaceComponentRegressor(
+            model="local_linear", sigma2=0.5, random_state=0
+        )
+        out["planar_local_ns"] = local.fit(arm.X, arm.U, arm.groups).predict(
+            arm.X, arm.groups
+        )
         lwr = make_kuka_lwr(12, 40, p=2.0, alpha=0.015, random_state=0)
         out |= _two_step(
             lwr,

@@ -7,11 +7,14 @@ import pandas as pd
 import pytest
 from sklearn.exceptions import ConvergenceWarning
 
-from sklearn_nullspace import RBFFeatures
-from sklearn_nullspace.datasets import make_kuka_lwr
 from paper import EXPERIMENTS, kuka
 from paper import __main__ as cli
-from sklearn_nullspace.metrics import constrained_policy_error, unconstrained_policy_error
+from sklearn_nullspace import RBFFeatures
+from sklearn_nullspace.datasets import make_kuka_lwr
+from sklearn_nullspace.metrics import (
+    constrained_policy_error,
+    unconstrained_policy_error,
+)
 
 pytestmark = pytest.mark.paper
 
@@ -20,8 +23,14 @@ pytestmark = pytest.mark.paper
 def kuka_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("kuka")
     # End to end but small: 2 trials, 25 trajectories per task space, 2 policies.
-    paths = kuka.run(2, n_jobs=2, out=str(out), policies=(2.0, 1.5), n_trajectories=25,
-                     progress=False)
+    paths = kuka.run(
+        2,
+        n_jobs=2,
+        out=str(out),
+        policies=(2.0, 1.5),
+        n_trajectories=25,
+        progress=False,
+    )
     return out, paths
 
 
@@ -55,7 +64,9 @@ def test_kuka_tables_show_paper_values(kuka_run):
 def test_split_holds_out_whole_trajectories_of_every_task_space():
     data = make_kuka_lwr(20, 5, random_state=0)
     train, test = kuka.split_trajectories(data, seed=0)
-    assert len(np.intersect1d(train, test)) == 0 and len(train) + len(test) == len(data.X)
+    assert len(np.intersect1d(train, test)) == 0 and len(train) + len(test) == len(
+        data.X
+    )
     key = np.char.add(data.groups.astype(str), data.trajectory.astype(str))
     assert not set(key[train]) & set(key[test])
     for space in kuka.TASK_SPACES:
@@ -80,10 +91,13 @@ def test_cli_reproduce_kuka_dispatches(monkeypatch, capsys, tmp_path):
 def test_anchor_selection_writes_score_and_ground_truth(tmp_path):
     # Tiny data, two candidates: the table has one row per anchor and marks
     # the chosen one, which is the candidate with the highest score.
-    best, path = kuka.run_anchor_selection((0.1, 0.01), n_trajectories=8, out=str(tmp_path),
-                                           n_jobs=1)
+    best, path = kuka.run_anchor_selection(
+        (0.1, 0.01), n_trajectories=8, out=str(tmp_path), n_jobs=1
+    )
     text = open(path).read()
-    rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| 0.")]
+    rows = [
+        line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| 0.")
+    ]
     scores = {float(r[0].split()[0]): float(r[1]) for r in rows}
     assert sorted(scores) == [0.01, 0.1] and best == max(scores, key=scores.get)
     assert f"| {best:g} (chosen) |" in text and text.count("(chosen)") == 1
@@ -95,12 +109,15 @@ def test_model_selection_reports_the_learners_it_compares(tmp_path):
     # Tiny data, two parametric candidates: the chosen one has the highest
     # score, and the ground-truth columns are those of that learner refitted.
     candidates = {f"{n} RBFs": {"nullspace__basis": RBFFeatures(n)} for n in (6, 10)}
-    best, path = kuka.run_model_selection(2.0, candidates=candidates, n_trajectories=8,
-                                          out=str(tmp_path), n_jobs=1)
+    best, path = kuka.run_model_selection(
+        2.0, candidates=candidates, n_trajectories=8, out=str(tmp_path), n_jobs=1
+    )
     text = open(path).read()
-    rows = {r[0].strip(): r[1:] for r in (line.split("|")[1:-1]
-                                          for line in text.splitlines())
-            if r and r[0].strip().split(" (")[0] in candidates}
+    rows = {
+        r[0].strip(): r[1:]
+        for r in (line.split("|")[1:-1] for line in text.splitlines())
+        if r and r[0].strip().split(" (")[0] in candidates
+    }
     assert len(rows) == 2 and f"| {best} (chosen) |" in text
     scores = {label.split(" (")[0]: float(r[0]) for label, r in rows.items()}
     assert best == max(scores, key=scores.get)
@@ -108,8 +125,11 @@ def test_model_selection_reports_the_learners_it_compares(tmp_path):
     train, test = kuka.split_trajectories(data, kuka.DEV_SEED)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        learner = kuka.make_learner(kuka.DEV_SEED, kuka.ANCHORS[2.0]).set_params(
-            **candidates[best]).fit(data.X[train], data.U[train], data.groups[train])
+        learner = (
+            kuka.make_learner(kuka.DEV_SEED, kuka.ANCHORS[2.0])
+            .set_params(**candidates[best])
+            .fit(data.X[train], data.U[train], data.groups[train])
+        )
     nupe = unconstrained_policy_error(data.pi[test], learner.predict(data.X[test]))
     chosen = rows[f"{best} (chosen)"]
     assert float(chosen[5]) == pytest.approx(nupe, abs=5e-4)  # printed to 3 decimals
@@ -120,19 +140,35 @@ def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):
     # Tiny data: one row per (posture, gain, policy) with finite, non-negative
     # errors; the zero posture makes pi's mean vanish against its variance.
     postures = {"ours": tuple(kuka.LWR_DEFAULT_POSTURE), "zero": (0.0,) * 7}
-    path = kuka.run_protocol_check(postures, gains=(0.015,), policies=(2.0,),
-                                   oracle_policies=(2.0,), n_trajectories=8,
-                                   out=str(tmp_path), n_jobs=1)
-    rows = [line.split("|")[1:-1] for line in open(path).read().splitlines()
-            if line.startswith(("| ours", "| zero"))]
+    path = kuka.run_protocol_check(
+        postures,
+        gains=(0.015,),
+        policies=(2.0,),
+        oracle_policies=(2.0,),
+        n_trajectories=8,
+        out=str(tmp_path),
+        n_jobs=1,
+    )
+    rows = [
+        line.split("|")[1:-1]
+        for line in open(path).read().splitlines()
+        if line.startswith(("| ours", "| zero"))
+    ]
     values = {r[0].strip(): [float(v) for v in r[3:]] for r in rows}
     assert sorted(values) == ["ours", "zero"]
-    assert all(len(v) == 4 and np.isfinite(v).all() and min(v) >= 0 for v in values.values())
+    assert all(
+        len(v) == 4 and np.isfinite(v).all() and min(v) >= 0 for v in values.values()
+    )
     assert 4 * values["zero"][3] < values["ours"][3]  # mean^2 / var of pi
     # Step 2's three inputs, p = 2: {name: (task share, norm, nUPE, nCPE)}.
-    inputs = {r[2].strip(): [float(v) for v in r[3:7]]
-              for r in (line.split("|")[1:-1] for line in open(path).read().splitlines()
-                        if line.startswith("| 2 |"))}
+    inputs = {
+        r[2].strip(): [float(v) for v in r[3:7]]
+        for r in (
+            line.split("|")[1:-1]
+            for line in open(path).read().splitlines()
+            if line.startswith("| 2 |")
+        )
+    }
     assert sorted(inputs) == ["N v", "step 1's v", "true ns"]
     assert all(np.isfinite(v).all() and min(v) >= 0 for v in inputs.values())
     # N v and ns have no task-space part; ns is its own reference norm.
@@ -146,12 +182,22 @@ def test_protocol_check_reports_direct_and_oracle_step2(tmp_path):
 
 
 def test_ensemble_check_reports_each_fit_and_the_stacks(tmp_path):
-    path = kuka.run_ensemble_check((2.0,), n_fits=3, n_trajectories=8, out=str(tmp_path), n_jobs=1)
-    table = [line.split("|")[1:-1] for line in open(path).read().splitlines()
-             if line.startswith("| 2 |")]
+    path = kuka.run_ensemble_check(
+        (2.0,), n_fits=3, n_trajectories=8, out=str(tmp_path), n_jobs=1
+    )
+    table = [
+        line.split("|")[1:-1]
+        for line in open(path).read().splitlines()
+        if line.startswith("| 2 |")
+    ]
     rows = [r for r in table if "alone" in r[1] or "stacked" in r[1]]
     assert [r[1].split(" (")[0].strip() for r in rows] == [
-        "fit 1 alone", "fit 2 alone", "fit 3 alone", "fits 1-2 stacked", "fits 1-3 stacked"]
+        "fit 1 alone",
+        "fit 2 alone",
+        "fit 3 alone",
+        "fits 1-2 stacked",
+        "fits 1-3 stacked",
+    ]
     values = np.array([[float(v) for v in r[2:4]] for r in rows])
     assert np.isfinite(values).all() and values.min() >= 0
     # "fits 1-2 stacked" is what the learner with n_nullspace_fits=2 gives.
@@ -162,12 +208,14 @@ def test_ensemble_check_reports_each_fit_and_the_stacks(tmp_path):
         warnings.simplefilter("ignore", ConvergenceWarning)
         learner.fit(data.X[train], data.U[train], data.groups[train])
     pi = learner.predict(data.X[test])
-    expected = [f"{unconstrained_policy_error(data.pi[test], pi):.3f}",
-                f"{constrained_policy_error(data.pi[test], pi, data.N[test]):.3f}"]
+    expected = [
+        f"{unconstrained_policy_error(data.pi[test], pi):.3f}",
+        f"{constrained_policy_error(data.pi[test], pi, data.N[test]):.3f}",
+    ]
     assert [v.strip() for v in rows[3][2:4]] == expected
     # The sharing diagnostic: the mean of the fits' task-space parts has at
     # most the energy of the largest (convexity); cosines lie in [-1, 1].
-    shared = table[len(rows):]
+    shared = table[len(rows) :]
     assert len(shared) == 1
     low, high, of_mean, cos_low, cos_mean, cos_high = (float(v) for v in shared[0][1:])
     assert 0 <= low <= high and 0 <= of_mean <= high
@@ -181,7 +229,10 @@ def test_compare_runs_uses_the_shared_seeds(tmp_path):
     a = kuka.run(n_trials=2, out=str(tmp_path / "a"), **kw)["trials_csv"]
     b = kuka.run(n_trials=1, out=str(tmp_path / "b"), **kw)["trials_csv"]
     path = kuka.compare_runs(a, b, out=str(tmp_path))
-    row = next(line.split("|")[1:-1] for line in open(path).read().splitlines()
-               if line.startswith("| 2 |"))
+    row = next(
+        line.split("|")[1:-1]
+        for line in open(path).read().splitlines()
+        if line.startswith("| 2 |")
+    )
     assert int(row[1]) == 1
     assert row[2] == row[3] and row[4] == row[5]

@@ -15,15 +15,26 @@ def planar_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("planar")
     # Small but end to end: 36 RBFs everywhere, only the 36-RBF two-step row,
     # short Fig. 5 rollouts.
-    paths = planar.run(2, n_jobs=2, out=str(out), n_rbf=36, variants=("novel_36",),
-                       fig_steps=40, progress=False)
+    paths = planar.run(
+        2,
+        n_jobs=2,
+        out=str(out),
+        n_rbf=36,
+        variants=("novel_36",),
+        fig_steps=40,
+        progress=False,
+    )
     return out, paths
 
 
 def test_planar_files_appear(planar_run):
     out, paths = planar_run
-    for name in ("planar_trials.csv", "planar_tables.md", "planar_fig5.csv",
-                 "planar_fig5.png"):
+    for name in (
+        "planar_trials.csv",
+        "planar_tables.md",
+        "planar_fig5.csv",
+        "planar_fig5.png",
+    ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0
     assert paths["wall_seconds"] > 0
     assert (out / "planar_fig5.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -34,9 +45,12 @@ def test_planar_trials_are_finite_and_novel_beats_direct(planar_run):
     df = pd.read_csv(out / "planar_trials.csv")
     assert len(df) == 2 * 3  # 2 trials x (direct, novel_36, novel_36_cv)
     assert set(df.method) == {"direct", "novel_36", "novel_36_cv"}
-    metrics = ([f"E_ns_{s}" for s in planar.SEEN_TASK_SPACES]
-               + [f"E1_{s}" for s in planar.SEEN_TASK_SPACES]
-               + ["nUPE", "nCPE"] + [f"nCPE_{s}" for s in planar.UNSEEN_TASK_SPACES])
+    metrics = (
+        [f"E_ns_{s}" for s in planar.SEEN_TASK_SPACES]
+        + [f"E1_{s}" for s in planar.SEEN_TASK_SPACES]
+        + ["nUPE", "nCPE"]
+        + [f"nCPE_{s}" for s in planar.UNSEEN_TASK_SPACES]
+    )
     values = df[metrics].to_numpy(dtype=float)
     assert np.isfinite(values).all() and (values >= 0).all()
     direct, novel = df[df.method == "direct"], df[df.method == "novel_36"]
@@ -62,8 +76,13 @@ def test_planar_fig5_csv(planar_run):
     df = pd.read_csv(out / "planar_fig5.csv")
     assert set(df.task_space) == {"xy", "theta"}
     assert set(df.method) == {"true", "novel_36", "novel_36_cv", "direct"}
-    cols = ["final_q1_deg", "final_q2_deg", "final_q3_deg", "final_task_error",
-            "rms_joint_diff_to_true_deg"]
+    cols = [
+        "final_q1_deg",
+        "final_q2_deg",
+        "final_q3_deg",
+        "final_task_error",
+        "rms_joint_diff_to_true_deg",
+    ]
     assert np.isfinite(df[cols].to_numpy()).all()
     assert (df[df.method == "true"].rms_joint_diff_to_true_deg == 0).all()
     # The learnt policy tracks the true joint trajectories better than Direct.
@@ -81,8 +100,18 @@ def test_cli_reproduce_planar_dispatches(monkeypatch, capsys, tmp_path):
         return {"tables_md": str(tmp_path / "p.md"), "wall_seconds": 1.0}
 
     monkeypatch.setitem(EXPERIMENTS, "planar", fake_run)
-    status = cli.main(["reproduce", "planar", "--trials", "3", "--n-jobs", "1",
-                       "--out", str(tmp_path)])
+    status = cli.main(
+        [
+            "reproduce",
+            "planar",
+            "--trials",
+            "3",
+            "--n-jobs",
+            "1",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert status == 0
     assert calls == {"n_trials": 3, "n_jobs": 1, "out": str(tmp_path), "master_seed": 0}
     assert "p.md" in capsys.readouterr().out

@@ -17,8 +17,15 @@ REPO = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def toy_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("toy")
-    paths = toy.run(2, n_jobs=2, out=str(out), fig_trials=1, noise_levels=(0.0, 0.1),
-                    trajectory_counts=(5, 10), progress=False)
+    paths = toy.run(
+        2,
+        n_jobs=2,
+        out=str(out),
+        fig_trials=1,
+        noise_levels=(0.0, 0.1),
+        trajectory_counts=(5, 10),
+        progress=False,
+    )
     return out, paths
 
 
@@ -86,8 +93,9 @@ def test_cli_reproduce_dispatches(monkeypatch, capsys, tmp_path):
         return {"tables_md": str(tmp_path / "x.md"), "wall_seconds": 1.0}
 
     monkeypatch.setitem(EXPERIMENTS, "toy", fake_run)
-    status = cli.main(["reproduce", "toy", "--trials", "3", "--n-jobs", "1",
-                       "--out", str(tmp_path)])
+    status = cli.main(
+        ["reproduce", "toy", "--trials", "3", "--n-jobs", "1", "--out", str(tmp_path)]
+    )
     assert status == 0
     assert calls == {"n_trials": 3, "n_jobs": 1, "out": str(tmp_path), "master_seed": 0}
     assert "x.md" in capsys.readouterr().out
@@ -97,15 +105,37 @@ def test_cli_reproduce_dispatches(monkeypatch, capsys, tmp_path):
 
 def test_cli_refuses_nullspace_fits_for_other_experiments(tmp_path):
     with pytest.raises(ValueError, match="kuka experiment only"):
-        cli.main(["reproduce", "toy", "--trials", "1", "--nullspace-fits", "2",
-                  "--out", str(tmp_path)])
+        cli.main(
+            [
+                "reproduce",
+                "toy",
+                "--trials",
+                "1",
+                "--nullspace-fits",
+                "2",
+                "--out",
+                str(tmp_path),
+            ]
+        )
 
 
 def test_cli_runs_as_a_module_from_the_repository():
     import subprocess
     import sys
 
-    result = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-m", "paper",
-                             "kuka", "--help"], capture_output=True, text=True, cwd=REPO)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-W",
+            "error::RuntimeWarning",
+            "-m",
+            "paper",
+            "kuka",
+            "--help",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     assert result.returncode == 0, result.stderr
     assert "usage" in result.stdout and "protocol" in result.stdout
