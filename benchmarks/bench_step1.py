@@ -133,7 +133,7 @@ def residual_function(Q, U, eps2, shape):
 
 def loop_e1_value(V, U, eps2, weights=None):
     total = 0.0
-    for v, u in zip(V, U):
+    for v, u in zip(V, U, strict=True):
         a, c = float(u @ v), float(v @ v)
         total += (a - c) ** 2 / (c + eps2)
     return total
@@ -141,7 +141,7 @@ def loop_e1_value(V, U, eps2, weights=None):
 
 def loop_e1_residuals(V, U, eps2):
     r, G = np.empty(len(V)), np.empty_like(V)
-    for i, (v, u) in enumerate(zip(V, U)):
+    for i, (v, u) in enumerate(zip(V, U, strict=True)):
         a, c = float(u @ v), float(v @ v)
         s = math.sqrt(c + eps2)
         r[i] = (a - c) / s
@@ -152,7 +152,7 @@ def loop_e1_residuals(V, U, eps2):
 def loop_gram(G, F, weights=None, *, chunk_size=None, upper_only=False):
     p = G.shape[1] * F.shape[1]
     H = np.zeros((p, p))
-    for g, f in zip(G, F):
+    for g, f in zip(G, F, strict=True):
         row = np.kron(g, f)  # the sample's Jacobian row
         H += np.outer(row, row)
     return np.triu(H) if upper_only else H
@@ -160,7 +160,7 @@ def loop_gram(G, F, weights=None, *, chunk_size=None, upper_only=False):
 
 def loop_rhs(G, F, r, weights=None):
     b = np.zeros(G.shape[1] * F.shape[1])
-    for g, f, ri in zip(G, F, r):
+    for g, f, ri in zip(G, F, r, strict=True):
         b += ri * np.kron(g, f)
     return b.reshape(G.shape[1], F.shape[1])
 
@@ -554,7 +554,10 @@ def report(df, defaults, memory, args, command):
     big = df[(df.method == "ours") & (df.n >= 1e4)]
     if len(big):
         fl = df[df.method == "floor"].set_index(["n", "M"]).time_s
-        ratios = big.time_per_iter_s.values / fl.loc[list(zip(big.n, big.M))].values
+        ratios = (
+            big.time_per_iter_s.values
+            / fl.loc[list(zip(big.n, big.M, strict=True))].values
+        )
         checks.append(
             f"- time per LM iteration / floor for n >= 1e4: max {ratios.max():.2f} "
             f"(min {ratios.min():.2f}; target <= 3): "
@@ -673,7 +676,7 @@ def plot(df, path):
         "fd_lm": "(a) FD-LM (MINPACK)",
         "loop": "(b) per-sample loop",
     }
-    colours = dict(zip(ms, ["C0", "C1", "C2", "C3"]))
+    colours = dict(zip(ms, ["C0", "C1", "C2", "C3"], strict=True))
     for ax, col, title in [
         (axes[0], "time_per_iter_s", "time per LM iteration"),
         (axes[1], "time_s", "fit time (same start)"),

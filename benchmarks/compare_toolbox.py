@@ -203,7 +203,9 @@ def evaluate(data, *, step1_params=None, cv_alpha=False, repeats=3, seed=0):
         m = gt == k
         row[f"E_ns_g{k}"] = nullspace_error(data["ns"][te][m], ns_pred[m])
         row[f"E1_g{k}"] = projection_error(data["U"][te][m], ns_pred[m])
-    for k, e, it in zip(step1.groups_, step1.training_error_, step1.n_iter_):
+    for k, e, it in zip(
+        step1.groups_, step1.training_error_, step1.n_iter_, strict=True
+    ):
         row[f"train_E1_g{k}"] = e
         row[f"lm_iter_g{k}"] = int(it)
     row["lm_iteration_limit_warnings"] = sum(

@@ -357,7 +357,7 @@ def evaluate_trial(
         learner.predict(Xt),
     )
     row.update(policy_alpha=float(np.mean(learner.policy_.alpha_)), fit_seconds=seconds)
-    for g, it, ok in zip(step1.groups_, step1.n_iter_, step1.converged_):
+    for g, it, ok in zip(step1.groups_, step1.n_iter_, step1.converged_, strict=True):
         row.update({f"n_iter_{g}": int(it), f"converged_{g}": bool(ok)})
     rows.append(row)
 
@@ -833,7 +833,7 @@ def _select_by_score(
         + (" fit time |" if timed else ""),
         "|---" * (len(TASK_SPACES) + 4 + timed) + "|",
     ]
-    for label, score, row in zip(labels, scores, rows):
+    for label, score, row in zip(labels, scores, rows, strict=True):
         mark = " (chosen)" if label == best else ""
         cells = [f"{v:.3f}" for v in row[: len(TASK_SPACES) + 2]]
         cells += [f"{v:.0f} s" for v in row[len(TASK_SPACES) + 2 :]]
@@ -911,7 +911,11 @@ def run_anchor_sweep(
 
     jobs = [(a, s) for a in anchors for s in TASK_SPACES]
     results = dict(
-        zip(jobs, Parallel(n_jobs=n_jobs)(delayed(fit_one)(a, s) for a, s in jobs))
+        zip(
+            jobs,
+            Parallel(n_jobs=n_jobs)(delayed(fit_one)(a, s) for a, s in jobs),
+            strict=True,
+        )
     )
     lines = [
         "# KUKA LWR: step-1 E_ns against the anchor weight (development data)",
@@ -1087,7 +1091,7 @@ def run_protocol_check(
         "mean^2/var of pi |",
         "|---|---|---|---|---|---|---|",
     ]
-    for (name, a, p), (e_ns, nupe, ncpe, ratio) in zip(jobs, results):
+    for (name, a, p), (e_ns, nupe, ncpe, ratio) in zip(jobs, results, strict=True):
         lines.append(
             f"| {name} | {a:g} | {p:g} | {e_ns:.3f} | {nupe:.3f} | {ncpe:.3f} | "
             f"{ratio:.2f} |"
@@ -1117,7 +1121,7 @@ def run_protocol_check(
         "paper's Novel nUPE | paper's Novel nCPE |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for p, rows in zip(oracle_policies, oracles):
+    for p, rows in zip(oracle_policies, oracles, strict=True):
         for name, lever, share, norm, nupe, ncpe in rows:
             lines.append(
                 f"| {p:g} | {lever:.2f} | {name} | {share:.4f} | {norm:.3f} | "
@@ -1192,7 +1196,7 @@ def run_ensemble_check(
             )
 
         V = [step1.predict(X, groups=groups) for step1 in learner.nullspace_fits_]
-        for k, (step1, Vk) in enumerate(zip(learner.nullspace_fits_, V)):
+        for k, (step1, Vk) in enumerate(zip(learner.nullspace_fits_, V, strict=True)):
             single = clone(learner.policy).fit(X, Vk)
             lines.append(
                 (

@@ -297,7 +297,11 @@ def evaluate_trial(
         _unseen_metrics(row, learner, unseen)
         row.update(alpha=float(np.mean(learner.policy_.alpha_)), fit_seconds=seconds)
         for g, e, it, ok in zip(
-            step1.groups_, step1.training_error_, step1.n_iter_, step1.converged_
+            step1.groups_,
+            step1.training_error_,
+            step1.n_iter_,
+            step1.converged_,
+            strict=True,
         ):
             row.update(
                 {
@@ -500,7 +504,7 @@ def plot_fig5(runs, path):
             run = runs[(space, method)]
             q = np.rad2deg(run.X)
             pts = run.plant.joint_positions(run.X[steps])
-            for j, (step, p) in enumerate(zip(steps, pts)):
+            for j, (step, p) in enumerate(zip(steps, pts, strict=True)):
                 last = j == len(steps) - 1
                 ax_arm.plot(
                     p[:, 0],

@@ -285,7 +285,10 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
         seconds = time.perf_counter() - start
     step1 = learner.nullspace_
     ns_pred = learner.predict_nullspace(Xt, gt)
-    extra = {f"train_E1_g{g}": e for g, e in zip(step1.groups_, step1.training_error_)}
+    extra = {
+        f"train_E1_g{g}": e
+        for g, e in zip(step1.groups_, step1.training_error_, strict=True)
+    }
     extra["converged"] = bool(step1.converged_.all())
     pi_pred = learner.predict(Xt)
     row = dict(base, method="novel")
@@ -416,7 +419,9 @@ def run_fig4(
     results = run_parallel(
         evaluate_trial, tasks, n_jobs=n_jobs, desc="toy fig. 4", progress=progress
     )
-    return [dict(tag, **row) for tag, res in zip(tags, results) for row in res]
+    return [
+        dict(tag, **row) for tag, res in zip(tags, results, strict=True) for row in res
+    ]
 
 
 def _group_values(rows, metric):
@@ -583,7 +588,10 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
             vals, counts = np.unique(sel, return_counts=True)
             lines.append(
                 f"- {POLICY_NAMES[policy]}: "
-                + ", ".join(f"alpha={v:g} in {c} trials" for v, c in zip(vals, counts))
+                + ", ".join(
+                    f"alpha={v:g} in {c} trials"
+                    for v, c in zip(vals, counts, strict=True)
+                )
             )
     if fig_rows:
         lines += [
@@ -680,7 +688,7 @@ def plot_fig4(rows, path):
         "noise": "noise (fraction of the data's s.d.)",
         "trajectories": "training trajectories per group",
     }
-    for ax, sweep in zip(axes, ("noise", "trajectories")):
+    for ax, sweep in zip(axes, ("noise", "trajectories"), strict=True):
         sel = [r for r in rows if r["sweep"] == sweep and r["method"] == "novel"]
         values = sorted({r["value"] for r in sel})
         for metric, style in (("nUPE", "o-"), ("nCPE", "s-"), ("E_ns", "^-")):

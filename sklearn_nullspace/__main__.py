@@ -218,7 +218,9 @@ def fit_csv(args):
     learner.fit(X, U, groups)
     joblib.dump({"model": learner, "state": state, "action": action}, args.output)
     print(f"fitted on {len(frame)} samples in task spaces {learner.groups_.tolist()}")
-    for label, e1 in zip(learner.groups_, learner.nullspace_.training_error_):
+    for label, e1 in zip(
+        learner.groups_, learner.nullspace_.training_error_, strict=True
+    ):
         print(f"  {label}: training E1 {e1:.3e}")
     print(f"consistency score (1 is perfect): {learner.score(X, U, groups):.6f}")
     print(f"wrote {args.output}")

@@ -155,7 +155,10 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
                 f"n_centers={self.n_centers} is not a power of {n_features} "
                 f"(n_features={n_features})."
             )
-        axes = [np.linspace(lo, hi, per_axis) for lo, hi in zip(X.min(0), X.max(0))]
+        axes = [
+            np.linspace(lo, hi, per_axis)
+            for lo, hi in zip(X.min(0), X.max(0), strict=True)
+        ]
         mesh = np.meshgrid(*axes, indexing="ij")
         return np.column_stack([m.ravel() for m in mesh]).astype(np.float64)
 

@@ -354,7 +354,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.n_iter_ = np.zeros(n_groups, dtype=int)
         self.converged_ = np.ones(n_groups, dtype=bool)
         coefs = {label: {} for label in self.groups_}
-        for (sub, _, _, (label, m)), res in zip(problems, results):
+        for (sub, _, _, (label, m)), res in zip(problems, results, strict=True):
             g = int(np.searchsorted(self.groups_, label))
             self.n_iter_[g] += res.n_iter
             self.converged_[g] &= res.converged

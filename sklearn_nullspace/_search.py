@@ -84,7 +84,7 @@ def run_starts(problems, starts, parallel, *, max_iter, tol):
         runs = parallel(
             delayed(problems[i].run)(C0, screen_iter, tol) for i, C0 in jobs
         )
-        for (i, _), res in zip(jobs, runs):
+        for (i, _), res in zip(jobs, runs, strict=True):
             by_problem[i].append(res)
 
     def exact(i):
@@ -111,7 +111,7 @@ def run_starts(problems, starts, parallel, *, max_iter, tol):
             )
             for i, j in todo
         )
-        for (i, j), res in zip(todo, continued):
+        for (i, j), res in zip(todo, continued, strict=True):
             res.n_iter += screen_iter
             by_problem[i][j] = res
     return [min(runs, key=lambda r: r.objective) for runs in by_problem]
@@ -162,7 +162,7 @@ def escape(problems, escapes, results, parallel, *, max_iter, tol):
         )
         go_on = [
             k
-            for k, ((i, _), res) in enumerate(zip(jobs, restarted))
+            for k, ((i, _), res) in enumerate(zip(jobs, restarted, strict=True))
             if not res.converged and res.objective < results[i].objective
         ]
         if max_iter > screen_iter and go_on:
@@ -172,11 +172,11 @@ def escape(problems, escapes, results, parallel, *, max_iter, tol):
                 )
                 for k in go_on
             )
-            for k, res in zip(go_on, continued):
+            for k, res in zip(go_on, continued, strict=True):
                 res.n_iter += screen_iter
                 restarted[k] = res
         improved = set()
-        for (i, _), res in zip(jobs, restarted):
+        for (i, _), res in zip(jobs, restarted, strict=True):
             if res.objective < (1.0 - _ESCAPE_GAIN) * results[i].objective:
                 res.n_iter += results[i].n_iter
                 results[i] = res
@@ -203,7 +203,7 @@ def refine(problems, results, parallel, *, max_iter, tol):
         for i in todo
     )
     results = list(results)
-    for i, res in zip(todo, refined):
+    for i, res in zip(todo, refined, strict=True):
         res.n_iter += results[i].n_iter
         res.converged = res.converged and results[i].converged
         results[i] = res

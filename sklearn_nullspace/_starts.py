@@ -94,7 +94,7 @@ def _remove_task_directions(X, U, rows, idx, ranks, outs):
     residuals = local - design @ coef
     _, vecs = np.linalg.eigh(residuals.transpose(0, 2, 1) @ residuals)
     u = U[rows]
-    for out, k in zip(outs, ranks):
+    for out, k in zip(outs, ranks, strict=True):
         task = vecs[:, :, -k:]  # largest spread: the task directions
         along = np.einsum("nik,ni->nk", task, u)
         out[rows] = u - np.einsum("nik,nk->ni", task, along)

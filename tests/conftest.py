@@ -43,7 +43,9 @@ def make_attractor_demos(seed=0, n_traj=20, n_steps=30, angles=(0.3, 1.4)):
     return {
         name: np.concatenate(v)
         for name, v in zip(
-            ["X", "U", "ns", "pi", "N", "groups"], [X, U, NS, PI, N_all, groups]
+            ["X", "U", "ns", "pi", "N", "groups"],
+            [X, U, NS, PI, N_all, groups],
+            strict=True,
         )
     }
 

@@ -64,7 +64,7 @@ def test_gram_and_rhs_match_explicit_jacobian(chunk_size):
     rng = np.random.default_rng(3)
     G, F = rng.normal(size=(40, 3)), rng.normal(size=(40, 6))
     w, r = rng.uniform(0.1, 2, 40), rng.normal(size=40)
-    J = np.stack([np.kron(g, f) for g, f in zip(G, F)])
+    J = np.stack([np.kron(g, f) for g, f in zip(G, F, strict=True)])
     np.testing.assert_allclose(
         khatri_rao_gram(G, F, w, chunk_size=chunk_size),
         J.T @ (w[:, None] * J),

@@ -50,7 +50,7 @@ def test_local_targets_all_ranks_at_once():
     rng = np.random.default_rng(3)
     X, U = rng.normal(size=(400, 3)), rng.normal(size=(400, 3))
     both = local_nullspace_targets(X, U, [1, 2])
-    for rank, estimate in zip([1, 2], both):
+    for rank, estimate in zip([1, 2], both, strict=True):
         np.testing.assert_array_equal(estimate, local_nullspace_targets(X, U, rank))
 
 

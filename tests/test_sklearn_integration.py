@@ -95,7 +95,7 @@ def test_clone_refits_identically(name, toy):
     X, U, g, _ = toy
     est = _fit(ESTIMATORS[name](), X, U, g)
     again = _fit(clone(est), X, U, g)
-    for a, b in zip(_predictions(est, X, g), _predictions(again, X, g)):
+    for a, b in zip(_predictions(est, X, g), _predictions(again, X, g), strict=True):
         assert_array_equal(a, b)
 
 
@@ -108,7 +108,7 @@ def test_pickle_round_trip_predicts_identically(name, toy, tmp_path):
     path = tmp_path / "model.joblib"
     joblib.dump(est, path)
     for other in (loaded, joblib.load(path)):
-        for a, b in zip(expected, _predictions(other, X, g)):
+        for a, b in zip(expected, _predictions(other, X, g), strict=True):
             assert_array_equal(a, b)
 
 
@@ -244,7 +244,9 @@ def test_dataframe_input_sets_feature_names(name):
             "error", UserWarning
         )  # "X does not have valid feature names"
         for a, b in zip(
-            _predictions(est, X, g), _predictions(as_array, X.to_numpy(), g.to_numpy())
+            _predictions(est, X, g),
+            _predictions(as_array, X.to_numpy(), g.to_numpy()),
+            strict=True,
         ):
             assert_array_equal(np.asarray(a), b)
     with pytest.raises(ValueError, match="feature names"):
@@ -276,7 +278,9 @@ def test_float32_input(name, toy):
     # (RBFFeatures alone runs k-means in float32, as KMeans does.)
     rtol = 1e-5 if name == "rbf" else 1e-10
     for a, b in zip(
-        _predictions(est, X32, g), _predictions(ref, X32.astype(np.float64), g)
+        _predictions(est, X32, g),
+        _predictions(ref, X32.astype(np.float64), g),
+        strict=True,
     ):
         assert np.isfinite(a).all()
         assert_allclose(a, b, rtol=rtol, atol=1e-12)

@@ -165,7 +165,7 @@ def test_alpha_path_equals_separate_fits(attractor_demos, model):
     )
     alphas = [1e-8, 1e-2, 10.0]
     path = policy._fit_path(d["X"], d["ns"], None, alphas)
-    for alpha, fitted in zip(alphas, path):
+    for alpha, fitted in zip(alphas, path, strict=True):
         alone = ConstraintConsistentPolicy(
             RBFFeatures(16, centers="grid"), model=model, sigma2=0.5, alpha=alpha
         ).fit(d["X"], d["ns"])
