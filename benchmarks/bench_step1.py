@@ -505,13 +505,15 @@ def report(df, defaults, memory, args, command):
     for (n, m), g in df.groupby(["n", "M"], sort=True):
         r = {row.method: row for row in g.itertuples()}
         o, fl, a, b = r["ours"], r["floor"], r["fd_lm"], r["loop"]
-        e1 = lambda x: "-" if not np.isfinite(x) else f"{x:.3e}"  # noqa: E731
-        ratio = lambda x: (
-            "-"
-            if not np.isfinite(x.time_s)
-            # noqa: E731
-            else (("~" if x.extrapolated else "") + f"{x.time_s / o.time_s:.1f}x")
-        )
+
+        def e1(x):
+            return "-" if not np.isfinite(x) else f"{x:.3e}"
+
+        def ratio(x, o=o):
+            if not np.isfinite(x.time_s):
+                return "-"
+            return ("~" if x.extrapolated else "") + f"{x.time_s / o.time_s:.1f}x"
+
         lines.append(
             f"| {n:,} | {m} | {o.n_params} | {fmt_time(o.time_s)} | {o.n_iter} "
             f"| {fmt_time(o.time_per_iter_s)} | {fmt_time(fl.time_s)} "
@@ -676,7 +678,7 @@ def plot(df, path):
         "fd_lm": "(a) FD-LM (MINPACK)",
         "loop": "(b) per-sample loop",
     }
-    colours = dict(zip(ms, ["C0", "C1", "C2", "C3"], strict=True))
+    colours = dict(zip(ms, ["C0", "C1", "C2", "C3"], strict=False))
     for ax, col, title in [
         (axes[0], "time_per_iter_s", "time per LM iteration"),
         (axes[1], "time_s", "fit time (same start)"),

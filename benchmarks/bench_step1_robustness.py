@@ -291,7 +291,7 @@ def optimum_e1(data, basis, smoothing_levels):
                 0.0,
                 RCOND,
                 smoothing,
-                lambda ortho: curvature_gram(fitted.transform, X, ortho),
+                lambda ortho, f=fitted, X=X: curvature_gram(f.transform, X, ortho),
             )
             res = sub.run(sub.least_squares(ns), MAX_ITER, 1e-10)
             if sub.refine_penalty is not None:

@@ -1189,10 +1189,10 @@ def run_ensemble_check(
             warnings.simplefilter("ignore", ConvergenceWarning)
             learner.fit(X, U, groups)
 
-        def errors(pi_pred):
+        def errors(pi_pred, pi=data.pi[test], N=data.N[test]):
             return (
-                unconstrained_policy_error(data.pi[test], pi_pred),
-                constrained_policy_error(data.pi[test], pi_pred, data.N[test]),
+                unconstrained_policy_error(pi, pi_pred),
+                constrained_policy_error(pi, pi_pred, N),
             )
 
         V = [step1.predict(X, groups=groups) for step1 in learner.nullspace_fits_]
@@ -1280,11 +1280,7 @@ def run_ensemble_check(
     return write_markdown(path, text)
 
 
-def compare_runs(
-    base=os.path.join(RESULTS_DIR, "kuka_trials.csv"),
-    other=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3", "kuka_trials.csv"),
-    out=os.path.join(RESULTS_DIR, "kuka_nullspace_fits3"),
-):
+def compare_runs(base=None, other=None, out=None):
     """Two reproduction runs side by side on the trial seeds they share.
 
     Writes ``comparison.md`` into ``out``: per policy, mean ± s.d. of the
@@ -1294,16 +1290,22 @@ def compare_runs(
 
     Parameters
     ----------
-    base, other : str
-        ``kuka_trials.csv`` files of the two runs.
-    out : str
-        Output directory.
+    base, other : str, default=None
+        ``kuka_trials.csv`` files of the two runs; ``None`` means those of
+        ``paper/results`` and ``paper/results/kuka_nullspace_fits3``.
+    out : str, default=None
+        Output directory; ``None`` means ``paper/results/kuka_nullspace_fits3``.
 
     Returns
     -------
     path : str
     """
     import pandas as pd
+
+    fits3 = os.path.join(RESULTS_DIR, "kuka_nullspace_fits3")
+    base = os.path.join(RESULTS_DIR, "kuka_trials.csv") if base is None else base
+    other = os.path.join(fits3, "kuka_trials.csv") if other is None else other
+    out = fits3 if out is None else out
 
     runs = {"base": pd.read_csv(base), "other": pd.read_csv(other)}
     shared = np.intersect1d(runs["base"].seed, runs["other"].seed)

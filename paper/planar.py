@@ -504,7 +504,7 @@ def plot_fig5(runs, path):
             run = runs[(space, method)]
             q = np.rad2deg(run.X)
             pts = run.plant.joint_positions(run.X[steps])
-            for j, (step, p) in enumerate(zip(steps, pts, strict=True)):
+            for j, p in enumerate(pts):
                 last = j == len(steps) - 1
                 ax_arm.plot(
                     p[:, 0],

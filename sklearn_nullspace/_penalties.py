@@ -67,7 +67,7 @@ def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
         rows = slice(start, min(start + CHUNK_SIZE, n))
         Xb, centre = X[rows], ortho.Q[rows]
 
-        def shifted(k, a, j=None, b=0):
+        def shifted(k, a, j=None, b=0, Xb=Xb):
             Z = Xb.copy()
             Z[:, k] += a * h[k]
             if j is not None:
