@@ -466,7 +466,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
         f"see `paper/kuka.py`). Ours: step 1 {STEP1_RBFS} RBFs per "
         f"task space with anchor = {anchors} (chosen by the ground-truth-free score, "
         "`kuka_anchor_selection_p*.md`), step 2 the paper's local linear models "
-        f"(sigma2 = {SIGMA2}){stacked}; mean ± s.d. and median. The paper's: mean ± s.d.",
+        f"(sigma2 = {SIGMA2}){stacked}; mean ± s.d. and median. The paper's: mean ± "
+        "s.d.",
     ]
     if wall_seconds is not None:
         lines.append(f"\nWall time: {wall_seconds:.0f} s.")
@@ -658,8 +659,10 @@ def run_anchor_selection(
         "",
         "Produced by `python -m paper kuka select`: development "
         f"data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}) (not a trial "
-        "seed), the experiment's learner (`make_learner`). Score: `GridSearchCV` with the "
-        "learner's default score, `GroupKFold` over the 4 task spaces (each fold scores "
+        "seed), the experiment's learner (`make_learner`). Score: `GridSearchCV` with "
+        "the "
+        "learner's default score, `GroupKFold` over the 4 task spaces (each fold "
+        "scores "
         f"a task space unseen in its fit), {seconds:.0f} s. The ground-truth "
         "columns (held-out 10 % of the trajectories) are shown to check the choice; "
         "they are not used to make it.",
@@ -744,10 +747,12 @@ def run_model_selection(
         "# KUKA LWR: step 1's model by the ground-truth-free score",
         "",
         f"Produced by `python -m paper kuka models --p {p:g}`: "
-        f"development data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}), the "
+        f"development data make_kuka_lwr(p={p}, alpha={ALPHA}, random_state={seed}), "
+        "the "
         f"experiment's learner with anchor {ANCHORS[p]:g} and each step-1 model. Score "
         f"as in `kuka_anchor_selection_p{p:g}.md` (folds over the 4 task spaces), "
-        f"{seconds:.0f} s. The ground-truth columns (held-out 10 % of the trajectories) "
+        f"{seconds:.0f} s. The ground-truth columns (held-out 10 % of the "
+        "trajectories) "
         "and the fit time of both steps on the development set (one process) are there "
         "to check the choice; they are not used to make it.",
         "",
@@ -922,7 +927,8 @@ def run_anchor_sweep(
         "",
         f"Produced by `python -m paper kuka sweep`: make_kuka_lwr(p={p}, "
         f"alpha={ALPHA}, random_state={seed}), {STEP1_RBFS} RBFs per task space, test "
-        "points on 10 % of the trajectories. anchor 0 is E1 alone from the direct start "
+        "points on 10 % of the trajectories. anchor 0 is E1 alone from the direct "
+        "start "
         "(the paper's objective and the authors' toolbox). Ground truth is used here "
         "to *show* the trade-off; the reproduction's trials use other seeds.",
         "",
@@ -1079,11 +1085,13 @@ def run_protocol_check(
     oracles = Parallel(n_jobs=n_jobs)(delayed(step2_inputs)(p) for p in oracle_policies)
     seconds = time.perf_counter() - start
     lines = [
-        "# KUKA LWR: the Direct baseline under other postures and gains; what step 2 is fed",
+        "# KUKA LWR: the Direct baseline under other postures and gains; what step 2 "
+        "is fed",
         "",
         "Produced by `python -m paper kuka protocol`: the Direct "
         f"baseline alone (no part of our method) on make_kuka_lwr(p, alpha, posture, "
-        f"random_state={seed}), test points on 10 % of the trajectories, {seconds:.0f} s. "
+        f"random_state={seed}), test points on 10 % of the trajectories, "
+        f"{seconds:.0f} s. "
         "The reproduction uses the first posture and alpha = "
         f"{ALPHA}. `mean^2/var` is `||mean pi||^2 / sum var pi` on the test points.",
         "",
@@ -1107,14 +1115,19 @@ def run_protocol_check(
         "",
         "## Where step 2's error comes from: step 2 fed three inputs (diagnostic)",
         "",
-        f"The experiment's step 2 (local linear models, sigma2 = {SIGMA2}) fitted on the "
-        "training points' step-1 fit `v` (the experiment's learner and anchor), on `N v` "
-        "(that fit with its task-space part removed by the true `N`), and on the true `ns`; "
+        f"The experiment's step 2 (local linear models, sigma2 = {SIGMA2}) fitted on "
+        "the "
+        "training points' step-1 fit `v` (the experiment's learner and anchor), on `N "
+        "v` "
+        "(that fit with its task-space part removed by the true `N`), and on the true "
+        "`ns`; "
         f"the reproduction's posture and alpha = {ALPHA}. `task share` is "
         "`sum ||(I - N) y||^2 / sum ||y||^2` of the input `y`, `norm` is "
         "`sum ||y||^2 / sum ||ns||^2` (below 1: shrunk), and `pi task / ns` is "
-        "`sqrt(sum ||(I - N) pi||^2 / sum ||ns||^2)`, how long the part of `pi` that a tilt "
-        "of `v` towards the task space picks up is against `ns`. Ground truth is used here "
+        "`sqrt(sum ||(I - N) pi||^2 / sum ||ns||^2)`, how long the part of `pi` that "
+        "a tilt "
+        "of `v` towards the task space picks up is against `ns`. Ground truth is used "
+        "here "
         "only to diagnose; nothing is chosen with it.",
         "",
         "| p | pi task / ns | step-2 input | task share | norm | nUPE | nCPE | "
@@ -1247,9 +1260,12 @@ def run_ensemble_check(
         "# KUKA LWR: step 2 fed one step-1 fit against several stacked",
         "",
         "Produced by `python -m paper kuka ensemble`: development data "
-        f"make_kuka_lwr(p, alpha={ALPHA}, random_state={seed}), the experiment's learner "
-        f"(`make_learner`, anchor `ANCHORS[p]`) with `n_nullspace_fits={n_fits}`; errors on "
-        f"the held-out 10 % of the trajectories; {seconds:.0f} s. Each fit's step 1 differs "
+        f"make_kuka_lwr(p, alpha={ALPHA}, random_state={seed}), the experiment's "
+        "learner "
+        f"(`make_learner`, anchor `ANCHORS[p]`) with `n_nullspace_fits={n_fits}`; "
+        "errors on "
+        f"the held-out 10 % of the trajectories; {seconds:.0f} s. Each fit's step 1 "
+        "differs "
         "only in its random_state (its k-means centres).",
         "",
         "| p | step-2 input | nUPE | nCPE | paper's Novel nUPE | paper's Novel nCPE |",
@@ -1261,9 +1277,12 @@ def run_ensemble_check(
         "",
         "## How much of their error out of the nullspace the fits share",
         "",
-        "Diagnostic with the true `N` (training samples): `T_k = v_k - N v_k` is fit k's "
-        "task-space part. `task energy` is `sum ||T||^2 / sum ||ns||^2`, for each fit and "
-        "for the mean of all fits; `cosine` is `sum T_i . T_j / (||T_i|| ||T_j||)` over "
+        "Diagnostic with the true `N` (training samples): `T_k = v_k - N v_k` is fit "
+        "k's "
+        "task-space part. `task energy` is `sum ||T||^2 / sum ||ns||^2`, for each fit "
+        "and "
+        "for the mean of all fits; `cosine` is `sum T_i . T_j / (||T_i|| ||T_j||)` "
+        "over "
         "all samples, for every pair of fits. With a common cosine `c`, the mean of k "
         "fits keeps about `c + (1 - c) / k` of one fit's energy.",
         "",
@@ -1273,7 +1292,8 @@ def run_ensemble_check(
     ]
     for p, energies, mean_energy, cosines in shared:
         text.append(
-            f"| {p:g} | {min(energies):.2e} | {max(energies):.2e} | {mean_energy:.2e} | "
+            f"| {p:g} | {min(energies):.2e} | {max(energies):.2e} | {mean_energy:.2e} "
+            "| "
             f"{min(cosines):.2f} | {np.mean(cosines):.2f} | {max(cosines):.2f} |"
         )
     path = os.path.join(out, "kuka_ensemble.md")
@@ -1316,7 +1336,8 @@ def compare_runs(base=None, other=None, out=None):
         f"against `{shown_path(other)}` (other) on the {len(shared)} trial seeds both "
         "have.",
         "",
-        "| p | trials | nUPE base | nUPE other | nCPE base | nCPE other | nCPE Direct | "
+        "| p | trials | nUPE base | nUPE other | nCPE base | nCPE other | nCPE Direct "
+        "| "
         "nCPE paper |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -1326,7 +1347,8 @@ def compare_runs(base=None, other=None, out=None):
         direct = sel["base"][sel["base"].method == "direct"]
         paper = PAPER_TABLE_VII[p]["novel"]["nCPE"]
         lines.append(
-            f"| {p:g} | {len(novel['other'])} | {mean_sd(novel['base'].nUPE, '{:.3f}')} | "
+            f"| {p:g} | {len(novel['other'])} | "
+            f"{mean_sd(novel['base'].nUPE, '{:.3f}')} | "
             f"{mean_sd(novel['other'].nUPE, '{:.3f}')} | "
             f"{mean_sd(novel['base'].nCPE, '{:.3f}')} | "
             f"{mean_sd(novel['other'].nCPE, '{:.3f}')} | {direct.nCPE.mean():.3f} | "

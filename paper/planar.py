@@ -805,7 +805,8 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
             "",
             f"Start q = {FIG5_START_DEG} deg, {fig_steps} steps at 50 Hz "
             "(`control.rollout`, task gain 1). Joint-angle difference to the rollout "
-            "under the true policy: RMS over steps and joints, and the norm at the end.",
+            "under the true policy: RMS over steps and joints, and the norm at the "
+            "end.",
             "",
             "| Panels | Task | Method | final q (deg) | final task error "
             "| RMS joint diff to true (deg) | final joint diff to true (deg) |",
@@ -816,7 +817,8 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
             q = ", ".join(f"{r[f'final_q{k}_deg']:.1f}" for k in (1, 2, 3))
             lines.append(
                 f"| {r['panels']} | {r['task']} | {names[r['method']]} | ({q}) "
-                f"| {r['final_task_error']:.1e} | {r['rms_joint_diff_to_true_deg']:.2f} "
+                f"| {r['final_task_error']:.1e} | "
+                f"{r['rms_joint_diff_to_true_deg']:.2f} "
                 f"| {r['final_joint_diff_to_true_deg']:.2f} |"
             )
     lines += ["", "## Cells where ours is worse than the paper (mean or s.d.)", ""]
@@ -848,9 +850,11 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         "## Notes",
         "",
         "- Data: `make_planar_arm(random_state=seed)`: unit links, pi = q0 - q with "
-        "q0 = (10, -10, 10) deg, task spaces xy, x_theta, y_theta, 40 trajectories x 40 "
+        "q0 = (10, -10, 10) deg, task spaces xy, x_theta, y_theta, 40 trajectories x "
+        "40 "
         "steps per task space at 50 Hz, b = r* - r, targets x* ~ U[-1,1], y* ~ U[0,2], "
-        "theta* ~ U[0,180] deg (reachable only), start q ~ U[(0,90,0), (10,100,10)] deg, "
+        "theta* ~ U[0,180] deg (reachable only), start q ~ U[(0,90,0), (10,100,10)] "
+        "deg, "
         "no noise. Trial seeds from master seed via `trial_seeds`.",
         f"- {METHOD_NAMES['novel']}: `TwoStepNullspaceLearner("
         f"NullspaceComponentRegressor(RBFFeatures({n_rbf}), random_state=seed), "
@@ -866,15 +870,19 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         "compared with the paper's Novel values.",
         f"- Direct: `make_pipeline(RBFFeatures({n_rbf}, random_state=seed), "
         "Ridge(alpha=1e-8))` fitted to u (the same centres as step 2); its prediction "
-        "is scored as the nullspace component (E_ns, E1) and as the policy (nUPE, nCPE), "
+        "is scored as the nullspace component (E_ns, E1) and as the policy (nUPE, "
+        "nCPE), "
         "as in the paper.",
         "- Table V: for each unseen task space a fresh data set with the trial seed "
-        "(its starts are the same draws as the xy group's of the training data; targets "
-        "and constraint differ); nCPE = `constrained_policy_error(pi, policy.predict(X), "
+        "(its starts are the same draws as the xy group's of the training data; "
+        "targets "
+        "and constraint differ); nCPE = `constrained_policy_error(pi, "
+        "policy.predict(X), "
         "N)` on all its 1600 points.",
         "- Metrics (`sklearn_nullspace.metrics`): normalised by the total variance "
         "(ddof = 0) of the reference on the evaluated points (E_ns, E1 per task space; "
-        "nUPE, nCPE per trial; nCPE normalised by var(pi), as in the authors' toolbox).",
+        "nUPE, nCPE per trial; nCPE normalised by var(pi), as in the authors' "
+        "toolbox).",
         "- Nothing is tuned on test ground truth.",
     ]
     if wall_seconds is not None:

@@ -537,7 +537,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         "",
         "## Table I: step 1, normalised error in the nullspace component",
         "",
-        f"Mean ± s.d. over trials x groups ({n_trials} x 2 values per cell, as the paper's "
+        f"Mean ± s.d. over trials x groups ({n_trials} x 2 values per cell, as the "
+        "paper's "
         "50 x 2).",
         "",
         "| Policy | Method | E_ns (ours) | E_ns median | E_ns (paper) "
@@ -572,7 +573,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
             paper = PAPER_TABLE_II[policy].get(method, {})
             lines.append(
                 f"| {POLICY_NAMES[policy]} | {METHOD_NAMES[method]} | {mean_sd(up)} "
-                f"| {np.median(up):.2e} | {paper_cell(paper.get('nUPE'))} | {mean_sd(cp)} "
+                f"| {np.median(up):.2e} | {paper_cell(paper.get('nUPE'))} | "
+                f"{mean_sd(cp)} "
                 f"| {np.median(cp):.2e} | {paper_cell(paper.get('nCPE'))} |"
             )
     lines += ["", "## Cells where ours is worse than the paper (mean or s.d.)", ""]
@@ -653,7 +655,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         "(ddof = 0) of the reference on the test points of the group (E_ns, E1) or "
         "of the trial (nUPE, nCPE; nCPE normalised by var(pi), as in the authors' "
         "toolbox).",
-        f"- Step-1 fits that stopped on the LM iteration limit: {not_conv} of {len(fits)}.",
+        f"- Step-1 fits that stopped on the LM iteration limit: {not_conv} of "
+        f"{len(fits)}.",
     ]
     if wall_seconds is not None:
         lines.append(

@@ -480,7 +480,8 @@ def _check_group_data(label, Xg, Ug, model):
         )
     if not np.any(Ug):
         raise ValueError(
-            f"all actions of group {_label(label)!r} are zero: there is no motion to learn "
+            f"all actions of group {_label(label)!r} are zero: there is no motion to "
+            "learn "
             "a nullspace component from."
         )
 

@@ -320,7 +320,8 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         rms = np.sqrt(np.mean(norms**2))
         if rms == 0:
             raise ValueError(
-                "all targets Y are zero: they carry no direction to learn a policy from."
+                "all targets Y are zero: they carry no direction to learn a policy "
+                "from."
             )
         informative = (norms > _ZERO_NORM * rms) & (w > 0)
         self.n_dropped_ = int((~informative).sum())

@@ -215,7 +215,8 @@ def constrained_policy_error(pi_true, pi_pred, N, *, sample_weight=None):
     d = pi_true.shape[1]
     if N.shape != (len(pi_true), d, d):
         raise ValueError(
-            f"N must have shape (n_samples, d, d) = {(len(pi_true), d, d)}, got {N.shape}."
+            f"N must have shape (n_samples, d, d) = {(len(pi_true), d, d)}, got "
+            f"{N.shape}."
         )
     diff = np.einsum("nij,nj->ni", N, pi_true - pi_pred)
     return _normalised((diff**2).sum(axis=1), pi_true, sample_weight)

@@ -108,7 +108,8 @@ def _check_choice(gs, true_error):
     assert true_error[chosen] <= max(2 * true_error.min(), 1e-9), (
         f"chose {SETTINGS[chosen]} with nUPE {true_error[chosen]:.3g}; best in the "
         f"grid is {SETTINGS[int(np.argmin(true_error))]} with {true_error.min():.3g}; "
-        f"scores {np.round(scores, 3).tolist()}, nUPE {np.round(true_error, 3).tolist()}"
+        f"scores {np.round(scores, 3).tolist()}, nUPE "
+        f"{np.round(true_error, 3).tolist()}"
     )
     # The truly worst setting is not ranked in the top half.
     worst = int(np.argmax(true_error))

@@ -281,7 +281,8 @@ def make_toy(
         f"trajectories x {n_steps} steps; state x in R^2, action u = dx/dt.\n"
         f"Nullspace policy: {pi!r}.\n"
         f"Constraints A_g = alpha_hat_g^T: {np.round(plant.constraints, 4).tolist()}.\n"
-        f"Task: b = {task_gain} (r* - A x), r* ~ U{target_range.tolist()} per trajectory; "
+        f"Task: b = {task_gain} (r* - A x), r* ~ U{target_range.tolist()} per "
+        "trajectory; "
         f"x0 ~ U{start_range.tolist()}^2; Euler steps dt = {dt}; noise = {noise}.\n"
     )
     return _finish(
