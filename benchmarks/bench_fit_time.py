@@ -65,8 +65,8 @@ def main(argv=None):
         "",
         f"- command: `python benchmarks/bench_fit_time.py --repeats {args.repeats}`",
         f"- machine: {platform.platform()}, {platform.machine()}; Python "
-        f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-        f"scikit-learn {sklearn.__version__}",
+        f"{platform.python_version()}, numpy {np.__version__}, "
+        f"scipy {scipy.__version__}, scikit-learn {sklearn.__version__}",
         "- default NullspaceComponentRegressor (init='auto', n_restarts=4), k-means "
         "RBFs fitted on the task space's states; CPU time is the main process's only "
         "(with n_jobs=2 the work is in the worker processes).",
@@ -77,8 +77,9 @@ def main(argv=None):
     ]
     for r in rows:
         lines.append(
-            f"| {r['n_centers']} | {r['n_jobs']} | {r['wall_s']:.2f} s | {r['cpu_s']:.2f} s "
-            f"| {r['lm_iterations']} | {r['converged']} | {r['E_ns']:.2e} |"
+            f"| {r['n_centers']} | {r['n_jobs']} | {r['wall_s']:.2f} s "
+            f"| {r['cpu_s']:.2f} s | {r['lm_iterations']} | {r['converged']} "
+            f"| {r['E_ns']:.2e} |"
         )
     text = "\n".join(lines) + "\n"
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

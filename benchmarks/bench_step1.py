@@ -483,23 +483,24 @@ def fmt_time(t, extrapolated=False):
 
 def report(df, defaults, memory, args, command):
     lines = [
-        "# Step 1 at scale: our LM, a finite-difference LM, a per-sample loop, the BLAS floor",
+        "# Step 1 at scale: our LM, a finite-difference LM, a per-sample loop, "
+        "the BLAS floor",
         "",
         f"- command: `{command}`",
-        f"- machine: {platform.platform()}, {platform.machine()}, {os.cpu_count()} cores "
-        "(shared with other work); Python "
-        f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-        f"scikit-learn {sklearn.__version__}",
-        "- all methods in one process with one BLAS thread, on the same data and start; "
-        "see the script's docstring for what each method is",
+        f"- machine: {platform.platform()}, {platform.machine()}, "
+        f"{os.cpu_count()} cores (shared with other work); Python "
+        f"{platform.python_version()}, numpy {np.__version__}, "
+        f"scipy {scipy.__version__}, scikit-learn {sklearn.__version__}",
+        "- all methods in one process with one BLAS thread, on the same data and "
+        "start; see the script's docstring for what each method is",
         "- `~` marks extrapolated times (the method was run for a few iterations only; "
         "see the note column of step1_scale.csv); E1 `-` where not run to its end",
         "",
         "## Step-1 LM, planar arm task space 'xy', d = 3",
         "",
-        "| n | M | params | ours: time | iters | per iter | floor (J^T J) | per iter / floor "
-        "| (a) FD-LM: time | iters | (a) / ours | (b) loop: time | (b) / ours "
-        "| E1 ours | E1 (a) | E1 (b) |",
+        "| n | M | params | ours: time | iters | per iter | floor (J^T J) "
+        "| per iter / floor | (a) FD-LM: time | iters | (a) / ours "
+        "| (b) loop: time | (b) / ours | E1 ours | E1 (a) | E1 (b) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (n, m), g in df.groupby(["n", "M"], sort=True):
@@ -517,7 +518,8 @@ def report(df, defaults, memory, args, command):
         lines.append(
             f"| {n:,} | {m} | {o.n_params} | {fmt_time(o.time_s)} | {o.n_iter} "
             f"| {fmt_time(o.time_per_iter_s)} | {fmt_time(fl.time_s)} "
-            f"| {o.time_per_iter_s / fl.time_s:.2f} | {fmt_time(a.time_s, a.extrapolated)} "
+            f"| {o.time_per_iter_s / fl.time_s:.2f} "
+            f"| {fmt_time(a.time_s, a.extrapolated)} "
             f"| {a.n_iter if np.isfinite(a.time_s) else '-'} | {ratio(a)} "
             f"| {fmt_time(b.time_s, b.extrapolated)} | {ratio(b)} "
             f"| {e1(o.e1)} | {e1(a.e1)} | {e1(b.e1)} |"
@@ -548,9 +550,10 @@ def report(df, defaults, memory, args, command):
             speed = x.time_s / o.time_s
             same = np.isfinite(x.e1) and o.e1 <= x.e1 * (1 + 1e-6)
             checks.append(
-                f"- n = {TARGET[0]}, M = {TARGET[1]}: ours {fmt_time(o.time_s)} vs {name} "
-                f"{fmt_time(x.time_s)}: {speed:.1f}x (target >= {need}x); E1 {o.e1:.4e} vs "
-                f"{x.e1:.4e} ({'equal or lower' if same else 'HIGHER'}): "
+                f"- n = {TARGET[0]}, M = {TARGET[1]}: ours {fmt_time(o.time_s)} "
+                f"vs {name} {fmt_time(x.time_s)}: {speed:.1f}x (target >= {need}x); "
+                f"E1 {o.e1:.4e} vs {x.e1:.4e} "
+                f"({'equal or lower' if same else 'HIGHER'}): "
                 f"**{'met' if speed >= need and same else 'missed'}**"
             )
     big = df[(df.method == "ours") & (df.n >= 1e4)]
@@ -579,8 +582,9 @@ def report(df, defaults, memory, args, command):
         s_fit, s_iter = slope(g.n, g.time_s), slope(g.n, g.time_per_iter_s)
         ok = 0.8 <= s_fit <= 1.2
         checks.append(
-            f"- M = {m}, n = {g.n.min():.0e} to {g.n.max():.0e}: log-log slope of the fit "
-            f"time {s_fit:.2f} (iterations {', '.join(str(i) for i in g.n_iter)}), of the "
+            f"- M = {m}, n = {g.n.min():.0e} to {g.n.max():.0e}: log-log slope of "
+            f"the fit time {s_fit:.2f} "
+            f"(iterations {', '.join(str(i) for i in g.n_iter)}), of the "
             f"time per iteration {s_iter:.2f} (target 0.8 to 1.2 for the fit time): "
             f"**{'met' if ok else 'missed'}**"
         )
@@ -589,15 +593,16 @@ def report(df, defaults, memory, args, command):
         if len(dd) >= 2:
             s = slope(dd.n, dd.time_s)
             checks.append(
-                f"- default fit (`NullspaceComponentRegressor()`), n = {dd.n.min():.0e} to "
-                f"{dd.n.max():.0e}: log-log slope {s:.2f}: "
+                "- default fit (`NullspaceComponentRegressor()`), "
+                f"n = {dd.n.min():.0e} to {dd.n.max():.0e}: log-log slope {s:.2f}: "
                 f"**{'met' if 0.8 <= s <= 1.2 else 'missed'}**"
             )
     if memory is not None:
         ok = memory["peak_rss_mb"] < 1536
         checks.append(
             f"- peak resident memory of the whole fit at n = {memory['n']:.0e}, "
-            f"M = {memory['M']}, d = 3: {memory['peak_rss_mb']:.0f} MB ({memory['how']}; "
+            f"M = {memory['M']}, d = 3: {memory['peak_rss_mb']:.0f} MB "
+            f"({memory['how']}; "
             f"target < 1.5 GB = 1536 MB): **{'met' if ok else 'missed'}**"
         )
     lines += checks
@@ -624,10 +629,11 @@ def report(df, defaults, memory, args, command):
             "## Peak memory",
             "",
             f"`NullspaceComponentRegressor(RBFFeatures({memory['M']}), "
-            f"max_iter={memory['max_iter']}, random_state=0).fit` on n = {memory['n']:.0e} "
-            f"(d = 3), in a child process: peak resident set {memory['peak_rss_mb']:.0f} MB "
-            f"(Python, numpy, scipy and scikit-learn included), fit {memory['fit_s']:.0f} s. "
-            f"The n x M feature matrix alone is {memory['n'] * memory['M'] * 8 / 2**20:.0f} MB.",
+            f"max_iter={memory['max_iter']}, random_state=0).fit` "
+            f"on n = {memory['n']:.0e} (d = 3), in a child process: peak resident set "
+            f"{memory['peak_rss_mb']:.0f} MB (Python, numpy, scipy and scikit-learn "
+            f"included), fit {memory['fit_s']:.0f} s. The n x M feature matrix alone "
+            f"is {memory['n'] * memory['M'] * 8 / 2**20:.0f} MB.",
         ]
     lines += [
         "",
@@ -775,7 +781,10 @@ def main(argv=None):
             if args.memory_only
             else "tables and plot rebuilt from its CSVs"
         )
-        command = f"python benchmarks/bench_step1.py` (measurements); {what} by `{command.strip()}"
+        command = (
+            "python benchmarks/bench_step1.py` (measurements); "
+            f"{what} by `{command.strip()}"
+        )
         return write_reports(out, *load_results(out), args, command)
 
     rows, fd_iters = [], {}

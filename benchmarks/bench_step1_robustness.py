@@ -96,8 +96,8 @@ KINDS = {
     "planar_arm_short": (
         4000,
         "make_planar_arm(n_trajectories=160, n_steps=10): the same plant, task spaces "
-        "and 1600 samples per group, in shorter demonstrations; RBFFeatures(36) k-means "
-        "per group",
+        "and 1600 samples per group, in shorter demonstrations; RBFFeatures(36) "
+        "k-means per group",
     ),
 }
 
@@ -430,7 +430,8 @@ def overview_table(summary):
 
 
 def extra_table(summary, kind):
-    """Supplementary columns: at the optimum, runs stopped by max_iter, wrong-way predictions."""
+    """Supplementary columns: at the optimum, runs stopped by max_iter,
+    wrong-way predictions."""
     lines = [
         f"| configuration | groups at the optimum (E1 <= {AT_OPTIMUM} x truth-started) "
         "| max E1 / truth-started E1 | LM runs stopped at max_iter "
@@ -449,7 +450,8 @@ def extra_table(summary, kind):
             )
         lines.append(
             f"| {r.config} | {optimum} | {r.not_converged}/{r.n_groups} "
-            f"| {r.mean_flipped:.2e} | {r.median_late_share:.2f} | {r.median_top3_share:.2f} |"
+            f"| {r.mean_flipped:.2e} | {r.median_late_share:.2f} "
+            f"| {r.median_top3_share:.2f} |"
         )
     return "\n".join(lines)
 
@@ -466,7 +468,8 @@ def per_group_table(df, kind):
         for label in labels:
             g = sub[(sub.config == config) & (sub.group == label)]
             cells.append(
-                f"{int((g.e_ns < SUCCESS).sum())}/{len(g)}, median {_fmt(g.e_ns.median())}"
+                f"{int((g.e_ns < SUCCESS).sum())}/{len(g)}, "
+                f"median {_fmt(g.e_ns.median())}"
             )
         lines.append(f"| {config} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -501,7 +504,8 @@ def machine_info():
     return (
         f"{platform.platform()}, {platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} CPUs; Python {platform.python_version()}, numpy "
-        f"{np.__version__}, scipy {scipy.__version__}, scikit-learn {sklearn.__version__}, "
+        f"{np.__version__}, scipy {scipy.__version__}, "
+        f"scikit-learn {sklearn.__version__}, "
         f"joblib {joblib.__version__}"
     )
 

@@ -87,7 +87,8 @@ STEP1_VARIANTS = {
 
 
 def reference_dir(path=None):
-    """The ``toolbox-toy`` folder: ``path``, ``$SKLEARN_NULLSPACE_TOOLBOX_REF`` or the default.
+    """The ``toolbox-toy`` folder: ``path``, ``$SKLEARN_NULLSPACE_TOOLBOX_REF`` or
+    the default.
 
     Parameters
     ----------
@@ -106,7 +107,8 @@ def reference_dir(path=None):
 
 
 def load(path):
-    """Read one reference CSV into arrays (X, U, groups, trajectory, ns, pi, N, test mask).
+    """Read one reference CSV into arrays (X, U, groups, trajectory, ns, pi, N,
+    test mask).
 
     Parameters
     ----------
@@ -241,7 +243,8 @@ def oracle_step2(data, alpha):
 
 
 def _n_starts():
-    """Starts per group of the default step 1 on 2-D data (direct, differences, restarts)."""
+    """Starts per group of the default step 1 on 2-D data (direct, differences,
+    restarts)."""
     return 2 + NullspaceComponentRegressor().n_restarts
 
 
@@ -313,10 +316,11 @@ def _markdown(rows, repeats):
     lines = [
         "# Our learner vs the authors' CCL toolbox, on the same points",
         "",
-        "Produced by `examples/compare_toolbox.py` on `shared/reference/toolbox-toy` "
-        "(`data_linear.csv`, `data_sinusoid.csv`): trained on `split == 0`, scored on the "
-        "test points `split == 1`. Toolbox numbers from that folder's README (Octave 7.3, "
-        "one start from the direct fit). Ratios: toolbox / ours (higher is better for us). "
+        "Produced by `examples/compare_toolbox.py` on "
+        "`shared/reference/toolbox-toy` (`data_linear.csv`, `data_sinusoid.csv`): "
+        "trained on `split == 0`, scored on the test points `split == 1`. Toolbox "
+        "numbers from that folder's README (Octave 7.3, one start from the direct "
+        "fit). Ratios: toolbox / ours (higher is better for us). "
         f"Targets from the issue: errors >= {ERROR_TARGET:g}x lower, step 1 "
         f">= {SPEED_TARGET:g}x faster.",
         "",
@@ -333,7 +337,8 @@ def _markdown(rows, repeats):
         )
         for r in (r for r in rows if r["policy"] == policy):
             lines.append(
-                f"| {policy} | {r['variant']} | {r['step1_s']:.3f} s | {r['step2_s']:.3f} s "
+                f"| {policy} | {r['variant']} | {r['step1_s']:.3f} s "
+                f"| {r['step2_s']:.3f} s "
                 f"| {r['E_ns']:.2e} | {r['nUPE']:.2e} | {r['nCPE']:.2e} "
                 f"| {r['step1_speedup']:.0f}x | {r['E_ns_ratio']:.3g}x "
                 f"| {r['nUPE_ratio']:.3g}x | {r['nCPE_ratio']:.3g}x |"
@@ -369,7 +374,8 @@ def _markdown(rows, repeats):
     ]
     for r in rows:
         lines.append(
-            f"| {r['policy']} | {r['variant']} | {r['E_ns_g1']:.2e} | {r['E_ns_g2']:.2e} "
+            f"| {r['policy']} | {r['variant']} | {r['E_ns_g1']:.2e} "
+            f"| {r['E_ns_g2']:.2e} "
             f"| {r['E1_g1']:.2e} | {r['E1_g2']:.2e} | {r['train_E1_g1']:.2e} "
             f"| {r['train_E1_g2']:.2e} | {r['lm_iter_g1']} | {r['lm_iter_g2']} "
             f"| {r['step2_alpha']:g} |"
@@ -396,7 +402,8 @@ def _markdown(rows, repeats):
         "",
         f"- Times: median of {repeats} fits, `n_jobs=1` and one BLAS thread "
         "(threadpoolctl; multi-threaded BLAS was slower and erratic on the shared "
-        "2-core machine), wall clock on a machine shared with other jobs; step 1 is `NullspaceComponentRegressor(RBFFeatures(36, "
+        "2-core machine), wall clock on a machine shared with other jobs; step 1 "
+        "is `NullspaceComponentRegressor(RBFFeatures(36, "
         "centers='grid'), n_jobs=1, random_state=0).fit` on both groups, step 2 "
         "`ConstraintConsistentPolicy(RBFFeatures(100, centers='grid')).fit` on the "
         "step-1 predictions at the training points. The toolbox's times are from "
@@ -431,7 +438,8 @@ def _findings(rows):
                 f"- {policy}, step-1 time: {d['step1_s']:.3f} s "
                 f"({d['step1_speedup']:.0f}x) with the default {_n_starts()} starts "
                 "per group "
-                f"(LM iterations of the kept starts {d['lm_iter_g1']} / {d['lm_iter_g2']})."
+                "(LM iterations of the kept starts "
+                f"{d['lm_iter_g1']} / {d['lm_iter_g2']})."
             )
             one = sel.get("ours, step 1 one start (differences)")
             if one is not None:
@@ -467,8 +475,9 @@ def _findings(rows):
                 if cv is not None:
                     text += (
                         f" With the ridge chosen by CV (alpha = {cv['step2_alpha']:g}) "
-                        f"{metric} is {cv[metric]:.2e} ({cv[metric + '_ratio']:.3g}x the "
-                        f"toolbox; true-ns step 2: {cv['oracle_' + metric]:.2e})."
+                        f"{metric} is {cv[metric]:.2e} "
+                        f"({cv[metric + '_ratio']:.3g}x the toolbox; "
+                        f"true-ns step 2: {cv['oracle_' + metric]:.2e})."
                     )
             out.append(text)
     return out
