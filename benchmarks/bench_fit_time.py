@@ -5,7 +5,8 @@ task space of ``make_planar_arm(n_trajectories=36)`` (36 trajectories x 40
 steps = 1440 samples) for 36 and 100 k-means RBFs, with ``n_jobs=1`` and
 ``n_jobs=2``, and reports the median wall time of ``--repeats`` fits, the CPU
 time, the LM iterations of the kept start and E_ns against the ground truth.
-Writes ``benchmarks/results/fit_time.md``.
+Writes ``benchmarks/results/fit_time.md``, stamped with the commit of the
+checkout (see ``_common.py``).
 
 Run: ``python benchmarks/bench_fit_time.py``.
 """
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 import sklearn
+from _common import commit_line, source_stamp
 from sklearn.exceptions import ConvergenceWarning
 
 from sklearn_nullspace import NullspaceComponentRegressor, RBFFeatures
@@ -59,9 +61,12 @@ def main(argv=None):
         "--out", default=str(Path(__file__).parent / "results" / "fit_time.md")
     )
     args = parser.parse_args(argv)
+    stamp = source_stamp()
     rows = [measure(m, j, args.repeats) for m in (36, 100) for j in (1, 2)]
     lines = [
         "# Step-1 fit time, one planar task space (n = 1440, d = 3)",
+        "",
+        commit_line(stamp),
         "",
         f"- command: `python benchmarks/bench_fit_time.py --repeats {args.repeats}`",
         f"- machine: {platform.platform()}, {platform.machine()}; Python "

@@ -56,7 +56,9 @@ Usage::
 Writes ``step1_scale.csv`` (one row per grid point and method),
 ``step1_scale_default_fit.csv``, ``step1_scale.md`` (tables, target checks,
 machine, command) and ``step1_scale.png`` (log-log times against n) to
-``--out-dir`` (default ``benchmarks/results``).
+``--out-dir`` (default ``benchmarks/results``), each stamped with the commit of
+the checkout (see ``_common.py``): the md's ``Commit:`` line, the CSVs'
+``commit`` column, the PNG's ``Source`` metadata.
 """
 
 import argparse
@@ -77,6 +79,7 @@ import numpy as np
 import pandas as pd
 import scipy
 import sklearn
+from _common import commit_line, png_metadata, source_stamp
 from scipy.linalg.blas import dsyrk
 from scipy.optimize import least_squares
 from sklearn.exceptions import ConvergenceWarning
@@ -481,10 +484,23 @@ def fmt_time(t, extrapolated=False):
     return ("~" + s) if extrapolated else s
 
 
-def report(df, defaults, memory, args, command):
+def measured_commits(df, defaults, memory):
+    """Commits recorded in the ``commit`` column of the CSVs' frames."""
+    stamps = set()
+    for frame in (df, defaults):
+        if "commit" in frame:
+            stamps.update(frame["commit"].astype(str))
+    if memory is not None and "commit" in memory:
+        stamps.add(str(memory["commit"]))
+    return stamps
+
+
+def report(df, defaults, memory, args, command, stamp):
     lines = [
         "# Step 1 at scale: our LM, a finite-difference LM, a per-sample loop, "
         "the BLAS floor",
+        "",
+        commit_line(stamp),
         "",
         f"- command: `{command}`",
         f"- machine: {platform.platform()}, {platform.machine()}, "
@@ -495,6 +511,16 @@ def report(df, defaults, memory, args, command):
         "start; see the script's docstring for what each method is",
         "- `~` marks extrapolated times (the method was run for a few iterations only; "
         "see the note column of step1_scale.csv); E1 `-` where not run to its end",
+    ]
+    older = sorted(measured_commits(df, defaults, memory) - {stamp})
+    if older:
+        lines.append(
+            "- measurements from commit "
+            + ", ".join(f"`{c}`" for c in older)
+            + " (the `commit` column of the CSVs); this report built by the commit "
+            "above"
+        )
+    lines += [
         "",
         "## Step-1 LM, planar arm task space 'xy', d = 3",
         "",
@@ -669,7 +695,7 @@ all ranks come from one neighbour search. The LM algorithm is unchanged:
 results agree with the previous code up to round-off."""
 
 
-def plot(df, path):
+def plot(df, path, stamp):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -716,7 +742,9 @@ def plot(df, path):
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=6, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(
+        path, dpi=120, metadata=png_metadata(stamp, "benchmarks/bench_step1.py")
+    )
     plt.close(fig)
 
 
@@ -767,6 +795,7 @@ def main(argv=None):
     if args.memory_child:
         memory_child(*args.memory_child)
         return None
+    stamp = source_stamp()
     command = "python benchmarks/bench_step1.py " + " ".join(
         argv if argv is not None else sys.argv[1:]
     )
@@ -774,7 +803,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     if args.memory_only:
         memory = measure_memory(args.memory_n, args.memory_centers, args.memory_iter)
-        pd.DataFrame([memory]).to_csv(out / "step1_scale_memory.csv", index=False)
+        write_csv(pd.DataFrame([memory]), out / "step1_scale_memory.csv", stamp)
     if args.report_only or args.memory_only:
         what = (
             "peak memory measured again and tables and plot rebuilt from the CSVs"
@@ -785,7 +814,7 @@ def main(argv=None):
             "python benchmarks/bench_step1.py` (measurements); "
             f"{what} by `{command.strip()}"
         )
-        return write_reports(out, *load_results(out), args, command)
+        return write_reports(out, *load_results(out), args, command, stamp)
 
     rows, fd_iters = [], {}
     with threadpool_limits(limits=1, user_api="blas"):
@@ -795,25 +824,35 @@ def main(argv=None):
                 rows += measure_point(n, m, args, fd_iters)
                 print(f"n={n} M={m}: {time.perf_counter() - t:.0f} s", flush=True)
     df = pd.DataFrame(rows)
-    df.to_csv(out / "step1_scale.csv", index=False)
+    write_csv(df, out / "step1_scale.csv", stamp)
 
     defaults = pd.DataFrame([default_fit(n) for n in args.default_sizes])
-    defaults.to_csv(out / "step1_scale_default_fit.csv", index=False)
+    write_csv(defaults, out / "step1_scale_default_fit.csv", stamp)
     memory = None
     if args.memory_n:
         memory = measure_memory(args.memory_n, args.memory_centers, args.memory_iter)
-        pd.DataFrame([memory]).to_csv(out / "step1_scale_memory.csv", index=False)
-    return write_reports(out, df, defaults, memory, args, command.strip())
+        write_csv(pd.DataFrame([memory]), out / "step1_scale_memory.csv", stamp)
+    return write_reports(out, df, defaults, memory, args, command.strip(), stamp)
+
+
+def write_csv(frame, path, stamp):
+    """``frame`` with a last column ``commit`` = ``stamp``."""
+    frame.assign(commit=stamp).to_csv(path, index=False)
 
 
 def load_results(out):
-    """The CSVs of a previous run (for ``--report-only``)."""
-    df = pd.read_csv(out / "step1_scale.csv", keep_default_na=False, na_values=[""])
+    """The CSVs of a previous run (for ``--report-only``), with their commits."""
+    commit = {"commit": str}
+    df = pd.read_csv(
+        out / "step1_scale.csv", keep_default_na=False, na_values=[""], dtype=commit
+    )
     df = extrapolate_fd(df)
     df.to_csv(out / "step1_scale.csv", index=False)
-    defaults = pd.read_csv(out / "step1_scale_default_fit.csv")
+    defaults = pd.read_csv(out / "step1_scale_default_fit.csv", dtype=commit)
     path = out / "step1_scale_memory.csv"
-    memory = pd.read_csv(path).iloc[0].to_dict() if path.exists() else None
+    memory = (
+        pd.read_csv(path, dtype=commit).iloc[0].to_dict() if path.exists() else None
+    )
     return df, defaults, memory
 
 
@@ -834,10 +873,10 @@ def extrapolate_fd(df):
     return df
 
 
-def write_reports(out, df, defaults, memory, args, command):
-    text = report(df, defaults, memory, args, command)
+def write_reports(out, df, defaults, memory, args, command, stamp):
+    text = report(df, defaults, memory, args, command, stamp)
     (out / "step1_scale.md").write_text(text)
-    plot(df, out / "step1_scale.png")
+    plot(df, out / "step1_scale.png", stamp)
     print(text)
     return df, defaults, memory, text
 

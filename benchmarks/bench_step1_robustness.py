@@ -41,7 +41,9 @@ Usage::
 
 Writes ``step1_robustness.csv`` (one row per configuration x problem x group)
 and ``step1_robustness.md`` (one table per problem kind) to ``--out-dir``
-(default ``benchmarks/results``).
+(default ``benchmarks/results``), both stamped with the commit of the checkout
+when the run started (see ``_common.py``): the md's ``Commit:`` line, the CSV's
+``commit`` column.
 """
 
 import argparse
@@ -57,6 +59,7 @@ import numpy as np
 import pandas as pd
 import scipy
 import sklearn
+from _common import commit_line, source_stamp
 from joblib import Parallel, delayed
 from sklearn.base import clone
 from threadpoolctl import threadpool_limits
@@ -475,31 +478,6 @@ def per_group_table(df, kind):
     return "\n".join(lines)
 
 
-def package_version():
-    """Git commit of the package source (with "+dirty" if it has local changes)."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[1]
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "sklearn_nullspace"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return sha + ("+dirty" if dirty else "")
-
-
 def machine_info():
     return (
         f"{platform.platform()}, {platform.processor() or platform.machine()}, "
@@ -516,9 +494,10 @@ def write_report(
     parts = [
         "# Step 1 robustness benchmark",
         "",
+        commit_line(source),
+        "",
         f"- command: `{command}`",
         f"- machine: {machine_info()}",
-        f"- sklearn_nullspace source: git {source} (when the run started)",
         f"- {n_problems} random problems per kind; problems spread over {n_jobs} "
         "worker process(es), each fit with n_jobs=1 and one BLAS thread",
         f"- total wall time: {wall_time:.0f} s",
@@ -569,7 +548,9 @@ def write_report(
     text = "\n".join(parts)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out_dir / "step1_robustness.csv", index=False, float_format="%.6e")
+    df.assign(commit=source).to_csv(
+        out_dir / "step1_robustness.csv", index=False, float_format="%.6e"
+    )
     (out_dir / "step1_robustness.md").write_text(text)
     return text
 
@@ -607,7 +588,7 @@ def main(
     command = (
         command or f"main(n_problems={n_problems}, configs={configs}, kinds={kinds})"
     )
-    source = package_version()
+    source = source_stamp()  # the code that runs, as the run starts
     tasks = [(kind, i) for kind in kinds for i in range(n_problems)]
     start = time.perf_counter()
     results = Parallel(n_jobs=n_jobs)(

@@ -9,7 +9,9 @@ grid RBFs per group for step 1, 100 grid RBFs for step 2, widths from the
 mean distance between centres -- on the training points (``split == 0``),
 scores the test points (``split == 1``) against the ground truth in the
 files, times both steps, and writes ``toolbox_comparison.md`` and ``.csv``
-with the toolbox's numbers and the ratios beside ours.
+with the toolbox's numbers and the ratios beside ours, both stamped with the
+commit of the checkout (see ``_common.py``): the md's ``Commit:`` line, the
+CSV's ``commit`` column.
 
 Diagnostic rows (same data) show where the step-1 time goes: a single start
 per group (from the local-differences estimate, or from the direct fit as the
@@ -34,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _common import commit_line, source_stamp
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GridSearchCV, GroupKFold
 from threadpoolctl import threadpool_limits
@@ -252,7 +255,9 @@ def _ratio(a, b):
     return a / b if b > 0 else float("inf")
 
 
-def compare(reference=None, out="benchmarks/results", repeats=3, variants=True):
+def compare(
+    reference=None, out="benchmarks/results", repeats=3, variants=True, command=None
+):
     """Run the comparison and write ``toolbox_comparison.md`` and ``.csv``.
 
     Parameters
@@ -265,12 +270,20 @@ def compare(reference=None, out="benchmarks/results", repeats=3, variants=True):
         Timed fits per step.
     variants : bool, default=True
         Also run the diagnostic rows (single-start step 1, CV ridge in step 2).
+    command : str or None, default=None
+        Command line recorded in the md; ``None`` records this call.
 
     Returns
     -------
     paths : dict
         ``"md"`` and ``"csv"``.
     """
+    stamp = source_stamp()  # the code that runs, as the run starts
+    if command is None:
+        command = (
+            f"compare(reference={reference!r}, out={str(out)!r}, "
+            f"repeats={repeats}, variants={variants})"
+        )
     ref = reference_dir(reference)
     os.makedirs(out, exist_ok=True)
     rows = []
@@ -305,19 +318,21 @@ def compare(reference=None, out="benchmarks/results", repeats=3, variants=True):
             }
             rows.append(row)
     csv_path = os.path.join(out, "toolbox_comparison.csv")
-    pd.DataFrame(rows).to_csv(csv_path, index=False)
+    pd.DataFrame(rows).assign(commit=stamp).to_csv(csv_path, index=False)
     md_path = os.path.join(out, "toolbox_comparison.md")
     with open(md_path, "w") as f:
-        f.write(_markdown(rows, repeats))
+        f.write(_markdown(rows, repeats, stamp, command))
     return {"md": md_path, "csv": csv_path}
 
 
-def _markdown(rows, repeats):
+def _markdown(rows, repeats, stamp, command):
     lines = [
         "# Our learner vs the authors' CCL toolbox, on the same points",
         "",
-        "Produced by `examples/compare_toolbox.py` on "
-        "`shared/reference/toolbox-toy` (`data_linear.csv`, `data_sinusoid.csv`): "
+        commit_line(stamp),
+        "",
+        f"Produced by `{command}` on the toolbox-toy reference data "
+        "(`shared/reference/toolbox-toy`: `data_linear.csv`, `data_sinusoid.csv`): "
         "trained on `split == 0`, scored on the test points `split == 1`. Toolbox "
         "numbers from that folder's README (Octave 7.3, one start from the direct "
         "fit). Ratios: toolbox / ours (higher is better for us). "
@@ -490,7 +505,11 @@ def main(argv=None):
     parser.add_argument("--out", default=str(REPO / "benchmarks" / "results"))
     parser.add_argument("--repeats", type=int, default=3, help="timed fits per step")
     args = parser.parse_args(argv)
-    paths = compare(args.reference, args.out, repeats=args.repeats)
+    command = " ".join(
+        ["python benchmarks/compare_toolbox.py"]
+        + list(argv if argv is not None else sys.argv[1:])
+    )
+    paths = compare(args.reference, args.out, repeats=args.repeats, command=command)
     print(paths["md"])
     print(open(paths["md"]).read())
     return 0

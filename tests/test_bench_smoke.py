@@ -1,7 +1,9 @@
-"""Smoke runs of the benchmark scripts: tiny runs, the files appear."""
+"""Smoke runs of the benchmark scripts: tiny runs, the files appear, each
+stamped with the commit of the checkout (``benchmarks/_common.py``)."""
 
 import importlib.util
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,19 +13,51 @@ import pytest
 pytestmark = pytest.mark.bench
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "benchmarks" / "bench_step1_robustness.py"
-COMPARE = REPO / "benchmarks" / "compare_toolbox.py"
+BENCHMARKS = REPO / "benchmarks"
+SCRIPT = BENCHMARKS / "bench_step1_robustness.py"
+COMPARE = BENCHMARKS / "compare_toolbox.py"
+FIT_TIME = BENCHMARKS / "bench_fit_time.py"
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("bench_step1_robustness", SCRIPT)
+def _load_script(path):
+    """Import a benchmark script as a module.
+
+    The scripts import their shared helper as ``_common``, as they do when run
+    as ``python benchmarks/<script>.py`` (which puts ``benchmarks/`` on
+    ``sys.path``), so ``benchmarks/`` goes on ``sys.path`` here too.
+    """
+    if str(BENCHMARKS) not in sys.path:
+        sys.path.insert(0, str(BENCHMARKS))
+    spec = importlib.util.spec_from_file_location(path.stem, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
+def _load():
+    return _load_script(SCRIPT)
+
+
+def _assert_stamped(before, module, md_text, csv_paths=()):
+    """The md's line after the title and the CSVs' ``commit`` column carry the
+    checkout's stamp (taken before the run, or after it if HEAD moved)."""
+    stamps = {before, module.source_stamp()}
+    if (REPO / ".git").exists():
+        assert "unknown" not in stamps
+    lines = md_text.splitlines()
+    assert lines[0].startswith("# ") and lines[1] == "", lines[:2]
+    stamp = next((s for s in stamps if lines[2] == f"Commit: `{s}`."), None)
+    assert stamp is not None, (lines[2], stamps)
+    assert md_text.count("Commit: `") == 1
+    for path in csv_paths:
+        commits = pd.read_csv(path, dtype={"commit": str})["commit"]
+        assert (commits == stamp).all(), (path, set(commits), stamp)
+    return stamp
+
+
 def test_bench_step1_robustness_smoke(tmp_path):
     bench = _load()
+    before = bench.source_stamp()
     df, summary, text = bench.main(
         n_problems=1, configs=["toolbox", "auto"], out_dir=tmp_path, n_jobs=1
     )
@@ -56,6 +90,8 @@ def test_bench_step1_robustness_smoke(tmp_path):
     assert "| configuration | groups at E_ns<1e-3 |" in report
     assert "groups at the optimum" in report and "## Overview" in report
     assert " nan " not in report.lower()
+    _assert_stamped(before, bench, report, [csv])
+    assert "sklearn_nullspace source:" not in report  # one stamp, not two
     assert (
         np.isfinite(summary[["median_e_ns", "max_e_ns", "mean_e1", "mean_time"]])
         .all()
@@ -67,9 +103,8 @@ STEP1_SCRIPT = SCRIPT.parent / "bench_step1.py"
 
 
 def test_bench_step1_smoke(tmp_path):
-    spec = importlib.util.spec_from_file_location("bench_step1", STEP1_SCRIPT)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = _load_script(STEP1_SCRIPT)
+    before = bench.source_stamp()
     df, defaults, memory, text = bench.main(
         [
             "--sizes",
@@ -111,6 +146,29 @@ def test_bench_step1_smoke(tmp_path):
     assert memory["peak_rss_mb"] > 0
     assert (tmp_path / "step1_scale.md").read_text() == text
     assert "## Targets" in text and "peak resident memory" in text
+    csvs = [
+        tmp_path / name
+        for name in [
+            "step1_scale.csv",
+            "step1_scale_default_fit.csv",
+            "step1_scale_memory.csv",
+        ]
+    ]
+    stamp = _assert_stamped(before, bench, text, csvs)
+    from PIL import Image
+
+    with Image.open(tmp_path / "step1_scale.png") as png:
+        assert stamp in png.text["Source"]
+
+
+def test_bench_fit_time_smoke(tmp_path):
+    bench = _load_script(FIT_TIME)
+    before = bench.source_stamp()
+    out = tmp_path / "fit_time.md"
+    bench.main(["--repeats", "1", "--out", str(out)])
+    text = out.read_text()
+    assert "| RBFs | n_jobs |" in text and " nan " not in text.lower()
+    _assert_stamped(before, bench, text)
 
 
 def _reference_dir():
@@ -119,10 +177,7 @@ def _reference_dir():
 
 
 def _load_compare():
-    spec = importlib.util.spec_from_file_location("compare_toolbox", COMPARE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _load_script(COMPARE)
 
 
 @pytest.mark.skipif(
@@ -131,6 +186,7 @@ def _load_compare():
 )
 def test_compare_toolbox_smoke(tmp_path):
     compare = _load_compare()
+    before = compare.source_stamp()
     paths = compare.compare(
         str(_reference_dir()), str(tmp_path), repeats=1, variants=False
     )
@@ -145,3 +201,4 @@ def test_compare_toolbox_smoke(tmp_path):
     assert lin.E_ns < 1e-3 * lin.toolbox_E_ns
     text = md.read_text()
     assert "toolbox (Octave)" in text and "ddof" in text
+    _assert_stamped(before, compare, text, [csv])
