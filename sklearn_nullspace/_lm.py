@@ -1,7 +1,8 @@
 """Levenberg-Marquardt for the step-1 objective E1, vectorised with BLAS.
 
-Notation (DESIGN 2.1). A model ``v(x) = W f(x)`` with ``W`` of shape (d, m)
-and features ``f`` (m,). For one sample with observation ``u``::
+Notation. The projection error E1 (paper eq. 8) of a model ``v(x) = W f(x)``,
+``W`` of shape (d, m) and features ``f`` (m,). For one sample with
+observation ``u``::
 
     a = u . v,   c = ||v||^2,   s = sqrt(c + eps^2)
     r = (a - c) / s                  # = v_hat . u - ||v||  when eps = 0

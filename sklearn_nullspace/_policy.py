@@ -69,8 +69,8 @@ def consistent_least_squares(
     Minimises ``sum_n w_n (||v_n|| - v_hat_n . W f_n)^2 + alpha ||W||^2``.
     Small weights matter: the part of the policy that every constraint hides
     is unidentified, and small weights on normalised RBFs mean a smooth policy
-    there (orthonormalising the features first, as step 1 does, measured 1000x
-    worse nUPE on the planar arm). The design rows ``kron(v_hat_n, f_n)`` are
+    there (orthonormalising the features first, as step 1 does, made the
+    policy far worse: ``docs/settings.md``). The design rows ``kron(v_hat_n, f_n)`` are
     reduced chunk by chunk to a triangular factor (TSQR), so memory stays at
     ``chunk_size * d * m`` and the conditioning is not squared as in the
     normal equations. One SVD of that factor then gives the solution for any
@@ -199,26 +199,22 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         Receptive-field variance of the local linear models.
     alpha : float or "gcv", default="gcv"
         Ridge penalty ``alpha * ||W||^2`` on the weights, or ``"gcv"`` to choose
-        it by generalised cross-validation (closed form, no refits). Step 1's
-        estimates are never exact, and without a penalty the poorly identified
-        directions amplify their errors (planar arm, 100 RBFs: nUPE 15 at
-        ``alpha=0``); a fixed penalty that suits one data set biases another
-        (toy, sinusoidal policy: nCPE 3e-2 at ``1e-6``, 1e-7 at 0). GCV treats
-        step 1's errors as independent; where they are smooth and correlated
-        it can pick too little penalty (planar arm, 5 seeds: nUPE 0.90 with
-        GCV, 0.38 with ``1e-6``; toy sinusoidal, 8 seeds: 0.17 with GCV, 0.86
-        with ``1e-6``). Tune it with ``GridSearchCV`` and trajectory folds when
-        it matters.
+        it by generalised cross-validation (closed form, no refits). The
+        penalty is the policy's prior where the seen constraints hide it:
+        without one, step 1's small errors are amplified along the poorly
+        identified directions. GCV treats step 1's errors as independent and
+        can pick too small a penalty where they are smooth and correlated;
+        then choose it by held-out task spaces
+        (``TwoStepNullspaceLearner(policy_alphas=...)``) or with
+        ``GridSearchCV``. See ``docs/settings.md`` for the measurements.
     weighting : {"norm", "uniform"}, default="norm"
         ``"norm"`` weights each sample by ``||y_n||^2`` (relative to the mean),
         so that its residual is ``||y_n||^2 - y_n . pi(x_n)``: where the
         nullspace component is small, step 1's error dominates its direction,
-        and these samples would otherwise constrain the policy as strongly as
-        any other with a wrong direction (module docstring). Toy limit cycle
-        with 1 % noise on x and u (the Fig. 4 sweep of
-        ``benchmarks/results/toy_tables.md``, 10 trials): nUPE 0.62 with
-        ``"uniform"`` (the table at commit a00ce0b), 0.080 with ``"norm"``.
-        ``"uniform"`` is the paper's eq. (5). Multiplies ``sample_weight``.
+        and those samples would otherwise constrain the policy as strongly as
+        any other with a wrong direction (module docstring). Use
+        ``"uniform"`` (the paper's eq. 5) for exact nullspace components.
+        Multiplies ``sample_weight``.
     random_state : int, RandomState instance or None, default=None
         Seeds the default basis's k-means.
 

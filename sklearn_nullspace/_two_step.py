@@ -44,18 +44,11 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Number of step-1 fits, each with its own ``random_state`` (and so its
         own basis, e.g. its k-means centres), whose outputs all go to step 2
         as separate samples. The first fit uses ``nullspace`` as given; the
-        others draw their seeds from its ``random_state``. Where the nullspace
-        has more than one dimension, each fit's small error out of the
-        nullspace is partly its own, and it is that error that misleads step
-        2 (``benchmarks/results/kuka_protocol.md``); stacking the fits
-        averages it down. On the KUKA arm's development sets, 3 fits gave a
-        lower nCPE than each of the three alone for every policy (p = 2:
-        0.076 against 0.119-0.135, nUPE 0.77 against 1.00-1.20; more than
-        three added little; ``benchmarks/results/kuka_ensemble.md``, from
-        ``python -m sklearn_nullspace.experiments.kuka ensemble``), and over
-        the 20 trials of each policy nCPE 0.098 / 0.195 / 0.406 against one
-        fit's 0.153 / 0.248 / 0.461 (``benchmarks/results/kuka_nullspace_fits3``),
-        at 3x the step-1 cost. With one fit it is the paper's method.
+        others draw their seeds from its ``random_state``. Use 2-3 where the
+        nullspace has more than one dimension: there each fit's small error
+        out of the nullspace, which is what misleads step 2, is partly its
+        own, and stacking averages it down, at ``k`` times the step-1 cost.
+        With one fit it is the paper's method.
 
     Attributes
     ----------
@@ -260,11 +253,8 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
 
         The directions ``v_hat`` come from the learner's own step 1, so two
         learners with different step-1 models are measured with different
-        rulers. Compare settings of one model with it (the KUKA anchor:
-        ``benchmarks/results/kuka_anchor_selection_p*.md``), not model
-        classes: on the KUKA arm its pick among 30, 50 and 80 RBFs and
-        locally linear models was never the one with the lowest nCPE
-        (``benchmarks/results/kuka_model_selection_p*.md``).
+        rulers: compare settings of one model with it (an anchor weight, a
+        ridge), not model classes (``docs/settings.md``).
 
         Parameters
         ----------
@@ -326,7 +316,7 @@ def select_policy_alpha(policy, X, U, V, groups, alphas):
     task space ``k``'s own samples by ``(v_hat . (u - pi(x)))^2``, with
     ``v_hat`` the direction of task space ``k``'s step-1 output: the
     component of the observed action along its nullspace direction must
-    match the policy's (DESIGN 2.4). No ground truth is used.
+    match the policy's. No ground truth is used.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Normalised errors of the paper (DESIGN 2.4).
+"""Normalised errors of the paper (eqs. 6 and 8, and the policy errors of Sec. IV).
 
 Each error is a mean squared error divided by a *total variance*: the sum
 over output dimensions of the per-dimension variance of a reference, so 1.0

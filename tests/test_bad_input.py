@@ -1,4 +1,4 @@
-"""Bad input (DESIGN 7): every entry point fails with a clear, named error.
+"""Bad input: every entry point fails with a clear, named error.
 
 One test per case; each asserts the exception type and that the message
 names the problem. Rows with ``||u|| = 0`` (a resting robot) are legal and

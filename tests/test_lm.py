@@ -30,7 +30,7 @@ def test_residual_gradient_matches_finite_differences(eps2):
 
 
 def test_residual_is_projection_error():
-    # r = v_hat . u - ||v||, and ||P~u - v|| = |r| (DESIGN 2.1).
+    # r = v_hat . u - ||v||, and ||P~u - v|| = |r| (docs/method.md).
     rng = np.random.default_rng(1)
     V, U = rng.normal(size=(20, 4)), rng.normal(size=(20, 4))
     r, _ = e1_residuals(V, U, 0.0)

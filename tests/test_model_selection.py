@@ -1,11 +1,11 @@
-"""Model selection with the default, ground-truth-free score (DESIGN 2.4, 9).
+"""Model selection with the default, ground-truth-free score (docs/model-selection.md).
 
 On the toy linear attractor under three 1-D constraints, where the true
 policy is known, ``GridSearchCV`` with ``TwoStepNullspaceLearner.score`` must
 pick RBF settings whose true unconstrained policy error (nUPE, on held-out
 trajectories) is within 2x of the best in the grid. The grid holds clearly
 bad settings (far too narrow kernels), so a score that does not track the
-truth fails. Both cross-validation designs of DESIGN 9 are tested:
+truth fails. Both cross-validation designs of the guide are tested:
 
 (a) folds over task spaces (``GroupKFold`` on the task-space label): each
     held-out task space has no step-1 model, and ``score`` fits one on it;

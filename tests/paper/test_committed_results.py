@@ -1,0 +1,72 @@
+"""The committed results are what today's code produces: a few trials rerun.
+
+Each trial is rerun as the reproduction runs it (one BLAS thread, the same
+seed) and its metrics are compared with the committed rows of
+``paper/results/*_trials.csv``. The trials are ones whose optima are well
+separated (linear and limit-cycle toy policies, the planar arm, the KUKA
+arm's anchored continuation), so the tolerance, 1e-4 relative, only allows
+for another BLAS's or library version's last bits; on the machine that
+wrote the files they agree exactly. A change that alters the arithmetic must
+regenerate the files (``python -m paper reproduce ...``).
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from threadpoolctl import threadpool_limits
+
+from paper import kuka, planar, toy
+
+pytestmark = pytest.mark.paper
+
+RESULTS = Path(__file__).resolve().parents[2] / "paper" / "results"
+RTOL = 1e-4
+
+
+def _compare(rows, committed, keys, metrics):
+    assert rows, "the trial returned no rows"
+    for row in rows:
+        match = committed
+        for key in keys + ["method"]:
+            match = match[match[key] == row[key]]
+        assert len(match) == 1, f"no single committed row for {row['method']}"
+        for metric in metrics:
+            np.testing.assert_allclose(
+                row[metric], match.iloc[0][metric], rtol=RTOL, err_msg=metric
+            )
+
+
+def _first_seed(frame, **where):
+    for key, value in where.items():
+        frame = frame[frame[key] == value]
+    return int(frame.sort_values("trial").seed.iloc[0])
+
+
+@pytest.mark.parametrize("policy", ["linear", "limit_cycle"])
+def test_toy_trial_matches_the_committed_row(policy):
+    committed = pd.read_csv(RESULTS / "toy_trials.csv")
+    committed = committed[(committed.noise == 0) & (committed.n_trajectories == 40)]
+    seed = _first_seed(committed, policy=policy)
+    with threadpool_limits(1):
+        rows = toy.evaluate_trial(policy, seed)
+    _compare(rows, committed, ["policy", "seed"], ["E_ns", "E1", "nUPE", "nCPE"])
+
+
+def test_planar_trial_matches_the_committed_row():
+    committed = pd.read_csv(RESULTS / "planar_trials.csv")
+    seed = _first_seed(committed)
+    with threadpool_limits(1):
+        rows = planar.evaluate_trial(seed)
+    metrics = [f"E_ns_{s}" for s in planar.SEEN_TASK_SPACES] + ["nUPE", "nCPE"]
+    _compare(rows, committed, ["seed"], metrics)
+
+
+def test_kuka_trial_matches_the_committed_row():
+    committed = pd.read_csv(RESULTS / "kuka_trials.csv")
+    seed = _first_seed(committed, p=2.0)
+    with threadpool_limits(1):
+        rows = kuka.evaluate_trial(seed, 2.0)
+    metrics = [f"E_ns_{s}" for s in kuka.TASK_SPACES] + ["nUPE", "nCPE"]
+    _compare(rows, committed[committed.p == 2.0], ["seed"], metrics)
