@@ -16,6 +16,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
+from sklearn_nullspace._local import place_centers, receptive_weights, with_bias
 from sklearn_nullspace._penalties import (
     anchor_path,
     anchored_penalty,
@@ -26,6 +27,11 @@ from sklearn_nullspace._penalties import (
 _ZERO_RESIDUAL = 1e-10
 # Relative tolerance of the intermediate stages of the anchored continuation.
 _STAGE_TOL = 1e-4
+# Local models whose receptive field holds less weight than this many
+# samples per parameter column are skipped (too little data).
+_MIN_EFFECTIVE_SAMPLES = 2.0
+# Samples lighter than this in a receptive field are left out of its fit.
+_MIN_WEIGHT = 1e-6
 
 _CONTROLLER = []
 
@@ -125,7 +131,7 @@ class E1Problem:
         return (self.basis.Q.T @ Tw).T
 
     def run(self, C0, max_iter, tol, lam0=None, refine=False):
-        """One LM run from coefficients ``C0``; ``refine`` adds the curvature penalty."""
+        """One LM run from ``C0``; ``refine=True`` adds the curvature penalty."""
         # One BLAS thread per run: the matrices are small (d*m <= a few hundred),
         # where OpenBLAS threads only cost -- 70x slower Cholesky when the cores
         # are busy -- and parallelism comes from running starts side by side.
@@ -170,3 +176,34 @@ class E1Problem:
             tol=tol,
             lam0=lam0,
         )
+
+
+def local_linear_problems(X, U, sigma2, alpha, rcond):
+    """The E1 problems of one group's locally linear model (paper Sec. III-B).
+
+    Each local model is fitted on the samples its receptive field weights
+    more than ``_MIN_WEIGHT``, with those weights, in the features
+    ``(x - c_m, 1)``; a field holding less weight than
+    ``_MIN_EFFECTIVE_SAMPLES`` samples per parameter column is skipped.
+
+    Returns
+    -------
+    centers : ndarray of shape (n_centers, n_features)
+    skipped : ndarray of shape (n_centers,) of bool
+    problems : list of (int, ndarray of bool, E1Problem)
+        Per kept local model: its index, the samples it uses, its problem.
+    """
+    centers = place_centers(X, sigma2)
+    weights = receptive_weights(X, centers, sigma2)
+    skipped = np.zeros(len(centers), dtype=bool)
+    problems = []
+    for m in range(len(centers)):
+        keep = weights[:, m] > _MIN_WEIGHT
+        if weights[keep, m].sum() < _MIN_EFFECTIVE_SAMPLES * (X.shape[1] + 1):
+            skipped[m] = True
+            continue
+        features = with_bias(X[keep] - centers[m])
+        problems.append(
+            (m, keep, E1Problem(features, U[keep], weights[keep, m], alpha, rcond))
+        )
+    return centers, skipped, problems

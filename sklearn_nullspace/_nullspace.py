@@ -25,13 +25,8 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
-from sklearn_nullspace._e1 import E1Problem
-from sklearn_nullspace._local import (
-    LocalLinearMixture,
-    place_centers,
-    receptive_weights,
-    with_bias,
-)
+from sklearn_nullspace._e1 import E1Problem, local_linear_problems
+from sklearn_nullspace._local import LocalLinearMixture
 from sklearn_nullspace._penalties import curvature_gram
 from sklearn_nullspace._search import run_anchored, search
 from sklearn_nullspace._starts import WideTargets, initial_targets, perturbed_starts
@@ -45,11 +40,6 @@ from sklearn_nullspace.metrics import projection_error
 
 __all__ = ["NullspaceComponentRegressor"]
 
-# Local models whose receptive field holds less weight than this many
-# samples per parameter column are skipped (too little data).
-_MIN_EFFECTIVE_SAMPLES = 2.0
-# Samples lighter than this in a receptive field are left out of its fit.
-_MIN_WEIGHT = 1e-6
 # Relative singular-value cut-off of the orthonormalised features: directions
 # the training states barely excite would need huge weights and extrapolate
 # wildly between samples.
@@ -86,8 +76,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         Feature map for ``model="parametric"``; cloned and fitted on each
         group's own states. ``None`` means ``RBFFeatures(n_centers=36)``.
         More features represent a more complex ``ns`` but need more samples
-        per group and more time (the cost grows with the square of
-        ``d * n_features``).
+        per group and time (the cost grows as ``(d * n_features)^2``).
     model : {"parametric", "local_linear"}, default="parametric"
         ``"parametric"``: ``v(x) = W phi(x)`` (paper Sec. III-A).
         ``"local_linear"``: locally weighted linear models with Gaussian
@@ -99,9 +88,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
     init : {"auto", "direct", "differences"}, default="auto"
         Starting fits: ``"direct"`` is the least-squares fit of ``u`` (the
         authors' toolbox), ``"differences"`` the local-differences estimates
-        of ``ns``, which need several trajectories through the same region,
-        and ``"auto"`` both. Keep ``"auto"`` unless a start is known to be
-        useless for the data.
+        of ``ns`` (they need several trajectories through the same region),
+        ``"auto"`` both. Keep ``"auto"`` unless a start is useless for the data.
     n_restarts : int, default=4
         Additional starts: random perturbations of the starting fits, run
         only where no starting fit reaches E1 = 0. More make the search more
@@ -116,14 +104,13 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         more than one dimension: then every projection of ``ns`` onto a
         subspace of the nullspace is an exact zero of E1 too, and E1 alone
         lets ``v`` shrink into such subspaces; the penalty selects the largest
-        consistent component, ``ns`` itself. It also biases ``v`` towards
-        the direct fit's task-space part by about ``mu``, so choose it with
-        ``GridSearchCV`` and the two-step learner's score over task-space
-        folds (small values, 1e-4 to 1e-3, suited a 7-DOF arm). Where the
-        nullspace is 1-D, leave it at 0. With ``anchor > 0`` the fit is a
-        continuation from the direct fit, ``mu = 1, 10^-0.5, ...`` down to
-        ``anchor``, and ``init``, ``n_restarts`` and ``smoothing`` are not
-        used.
+        consistent component, ``ns`` itself, but biases ``v`` towards the
+        direct fit's task part by about ``mu``: choose it with
+        ``GridSearchCV`` over task-space folds (1e-4 to 1e-3 suited a 7-DOF
+        arm). Leave it at 0 where the nullspace is 1-D. With ``anchor > 0``
+        the fit is a continuation from the direct fit, ``mu = 1, 10^-0.5,
+        ...`` down to ``anchor``, and ``init``, ``n_restarts`` and
+        ``smoothing`` are unused.
     smoothing : float, default=3e-7
         Weight of a curvature penalty that refines the kept fit of the
         parametric model: ``smoothing`` times the squared norm of the actions
@@ -273,10 +260,29 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             mask = groups == label
             Xg, Ug = X[mask], U[mask]
             _check_group_data(label, Xg, Ug, self.model)
+            targets = [Ug] if self.anchor > 0 else initial_targets(Xg, Ug, self.init)
+            wide = WideTargets(Xg, Ug) if self.init in ("auto", "differences") else None
             if self.model == "parametric":
-                problems += self._parametric_problem(label, Xg, Ug, basis_seed, locals_)
-            else:
-                problems += self._local_problems(label, Xg, Ug, locals_)
+                locals_[label], problem = self._parametric_problem(
+                    label, Xg, Ug, basis_seed
+                )
+                escape = wide and wide.rows(slice(None))
+                problems.append((problem, targets, escape, (label, 0)))
+                continue
+            centers, skipped, local = local_linear_problems(
+                Xg, Ug, self.sigma2, self.alpha, _RCOND
+            )
+            if skipped.all():
+                raise ValueError(
+                    f"group {_label(label)!r}: every local model has too little data "
+                    f"(sigma2={self.sigma2}); use a larger sigma2 or more samples."
+                )
+            locals_[label] = (centers, skipped)
+            for m, keep, problem in local:
+                sub_targets = [T[keep] for T in targets]
+                problems.append(
+                    (problem, sub_targets, wide and wide.rows(keep), (label, m))
+                )
 
         subs = [p[0] for p in problems]
         fit_kw = dict(
@@ -296,14 +302,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self._store(X, U, groups, problems, results, locals_)
         return self
 
-    def _targets(self, Xg, Ug):
-        """Starting targets and the lazily computed wide escape targets of a group."""
-        targets = [Ug] if self.anchor > 0 else initial_targets(Xg, Ug, self.init)
-        wide = WideTargets(Xg, Ug) if self.init in ("auto", "differences") else None
-        return targets, wide
-
-    def _parametric_problem(self, label, Xg, Ug, basis_seed, locals_):
-        targets, wide = self._targets(Xg, Ug)
+    def _parametric_problem(self, label, Xg, Ug, basis_seed):
+        """The fitted basis of one group and its E1 problem."""
         basis = clone(self.basis) if self.basis is not None else RBFFeatures()
         _seed_basis(basis, basis_seed)
         features = basis.fit_transform(Xg)
@@ -312,45 +312,23 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 f"group {_label(label)!r} has {len(Xg)} sample(s), fewer than the "
                 f"{features.shape[1]} basis functions of its model."
             )
-        locals_[label] = basis
-        # A transformer may hand back its input (an identity map): then the
-        # features are not ours to overwrite.
-        owned = not np.may_share_memory(features, Xg)
 
         def curvature(ortho, transform=basis.transform, Xg=Xg):
             return curvature_gram(transform, Xg, ortho)
 
         # Anchored fits never refine: skip the curvature penalty (its Gram
-        # takes finite differences of every feature at every state).
+        # takes finite differences of every feature at every state). A
+        # transformer may hand back its input (an identity map): then the
+        # features are not ours to overwrite.
         smoothing = 0.0 if self.anchor > 0 else self.smoothing
-        sub = E1Problem(
+        owned = not np.may_share_memory(features, Xg)
+        problem = E1Problem(
             features, Ug, None, self.alpha, _RCOND, smoothing, curvature, owned
         )
-        return [(sub, targets, wide and wide.rows(slice(None)), (label, 0))]
-
-    def _local_problems(self, label, Xg, Ug, locals_):
-        targets, wide = self._targets(Xg, Ug)
-        centers = place_centers(Xg, self.sigma2)
-        weights = receptive_weights(Xg, centers, self.sigma2)
-        skipped = np.zeros(len(centers), dtype=bool)
-        locals_[label] = (centers, skipped)
-        n_params_col = Xg.shape[1] + 1
-        problems = []
-        for m in range(len(centers)):
-            keep = weights[:, m] > _MIN_WEIGHT
-            if weights[keep, m].sum() < _MIN_EFFECTIVE_SAMPLES * n_params_col:
-                skipped[m] = True
-                continue
-            feats = with_bias(Xg[keep] - centers[m])
-            sub = E1Problem(feats, Ug[keep], weights[keep, m], self.alpha, _RCOND)
-            problems.append(
-                (sub, [T[keep] for T in targets], wide and wide.rows(keep), (label, m))
-            )
-        return problems
+        return basis, problem
 
     def _store(self, X, U, groups, problems, results, locals_):
         n_groups = len(self.groups_)
-        self.models_ = {}
         self.n_iter_ = np.zeros(n_groups, dtype=int)
         self.converged_ = np.ones(n_groups, dtype=bool)
         coefs = {label: {} for label in self.groups_}
@@ -359,34 +337,17 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             self.n_iter_[g] += res.n_iter
             self.converged_[g] &= res.converged
             coefs[label][m] = sub.basis.to_weights(res.coef)
+        self.models_ = _components(self.model, self.sigma2, locals_, coefs)
         if self.model == "local_linear":
-            self.n_local_models_ = np.zeros(n_groups, dtype=int)
-            self.n_skipped_local_models_ = np.zeros(n_groups, dtype=int)
-        for g, label in enumerate(self.groups_):
-            if self.model == "parametric":
-                self.models_[label] = _ParametricComponent(
-                    locals_[label], coefs[label][0]
-                )
-                continue
-            centers, skipped = locals_[label]
-            if skipped.all():
-                raise ValueError(
-                    f"group {_label(label)!r}: every local model has too little data "
-                    f"(sigma2={self.sigma2}); use a larger sigma2 or more samples."
-                )
-            used = np.flatnonzero(~skipped)
-            stacked = np.stack([coefs[label][m] for m in used])
-            self.models_[label] = LocalLinearMixture(
-                centers[used], self.sigma2, stacked
-            )
-            self.n_local_models_[g] = len(centers)
-            self.n_skipped_local_models_[g] = int(skipped.sum())
+            skipped = [locals_[label][1] for label in self.groups_]
+            self.n_local_models_ = np.array([len(s) for s in skipped])
+            self.n_skipped_local_models_ = np.array([int(s.sum()) for s in skipped])
         self.training_error_ = np.array(
             [
                 projection_error(
-                    U[groups == lab], self.models_[lab].predict(X[groups == lab])
+                    U[groups == g], self.models_[g].predict(X[groups == g])
                 )
-                for lab in self.groups_
+                for g in self.groups_
             ]
         )
         if not self.converged_.all():
@@ -415,7 +376,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         """
         check_is_fitted(self)
         X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
-        groups = self._check_predict_groups(groups, len(X))
+        groups = _predict_groups(groups, self.groups_, len(X))
         out = None
         for label in np.unique(groups):
             mask = groups == label
@@ -424,18 +385,6 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 out = np.zeros((len(X), pred.shape[1]))
             out[mask] = pred
         return out[:, 0] if self._y_1d else out
-
-    def _check_predict_groups(self, groups, n_samples):
-        if groups is None:
-            if len(self.groups_) != 1:
-                raise ValueError(
-                    f"groups is required: the model was fitted on {len(self.groups_)} "
-                    f"groups {self.groups_.tolist()}."
-                )
-            return np.full(n_samples, self.groups_[0], dtype=self.groups_.dtype)
-        groups = check_groups(groups, n_samples)
-        check_known_groups(groups, self.groups_)
-        return groups
 
     def score(self, X, y, groups=None, sample_weight=None):
         """One minus the normalised projection error E1; needs no ground truth.
@@ -469,6 +418,34 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         tags = super().__sklearn_tags__()
         tags.regressor_tags.poor_score = True  # score() is 1 - E1, not R^2
         return tags
+
+
+def _predict_groups(groups, fitted, n_samples):
+    """Checked group labels of rows to predict (all the one group if None)."""
+    if groups is None:
+        if len(fitted) != 1:
+            raise ValueError(
+                f"groups is required: the model was fitted on {len(fitted)} "
+                f"groups {fitted.tolist()}."
+            )
+        return np.full(n_samples, fitted[0], dtype=fitted.dtype)
+    groups = check_groups(groups, n_samples)
+    check_known_groups(groups, fitted)
+    return groups
+
+
+def _components(model, sigma2, locals_, coefs):
+    """The fitted component of each group from its local data and weights."""
+    components = {}
+    for label, local in locals_.items():
+        if model == "parametric":
+            components[label] = _ParametricComponent(local, coefs[label][0])
+            continue
+        centers, skipped = local
+        used = np.flatnonzero(~skipped)
+        stacked = np.stack([coefs[label][m] for m in used])
+        components[label] = LocalLinearMixture(centers[used], sigma2, stacked)
+    return components
 
 
 def _check_group_data(label, Xg, Ug, model):

@@ -104,7 +104,7 @@ def consistent_least_squares(
 
 
 class _ConsistentFactor:
-    """SVD of the CCL design (see :func:`consistent_least_squares`), solvable for any alpha.
+    """SVD of the CCL design (:func:`consistent_least_squares`), solvable for any alpha.
 
     ``gram=True`` takes the eigendecomposition of the normal equations
     instead of the TSQR factor: half the flops (a symmetric rank-k update
@@ -123,7 +123,8 @@ class _ConsistentFactor:
         w = np.ones(n) if weights is None else weights
         self.total = float(w @ norms**2)
         if gram:
-            # sum_n w_n kron(v_hat v_hat^T, f f^T) = V S^2 V^T, and U^T z = S^-1 V^T A^T t.
+            # sum_n w_n kron(v_hat v_hat^T, f f^T) = V S^2 V^T,
+            # and U^T z = S^-1 V^T A^T t.
             eig, vecs = np.linalg.eigh(
                 khatri_rao_gram(directions, features, weights, chunk_size=chunk_size)
             )

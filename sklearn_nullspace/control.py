@@ -172,8 +172,9 @@ def rollout(policy, plant, task_space, target, x0, n_steps=200, *, dt=None, gain
 
     (*) except the plant's ``rate_rows`` (the LWR's orientations), which
     start at ``r(x_0)`` and integrate ``r_{t+1} = r_t + dt (A_t u_t)``. This
-    is how the datasets were generated, so the true policy reproduces them; a fitted policy shows how it would resolve redundancy in any task
-    space, seen in training or not. Several trajectories run at once when
+    is how the datasets were generated, so the true policy reproduces them;
+    a fitted policy shows how it would resolve redundancy in any task space,
+    seen in training or not. Several trajectories run at once when
     ``x0`` is 2-D.
 
     Parameters

@@ -12,8 +12,9 @@ try:  # one clear message instead of an ImportError per test module
     import sklearn_nullspace  # noqa: F401 (imports numpy, scipy, scikit-learn, pandas)
 except ImportError as exc:
     raise pytest.UsageError(
-        f"sklearn_nullspace or one of its dependencies is not installed in this Python "
-        f'({exc}). Run the README\'s test command: pip install ".[test]" && python -m pytest'
+        "sklearn_nullspace or one of its dependencies is not installed in this "
+        f"Python ({exc}). Run the README's test command: "
+        'pip install ".[test]" && python -m pytest'
     ) from exc
 
 import numpy as np  # noqa: E402

@@ -22,7 +22,10 @@ def _run_snippets(path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         for block in blocks:  # later snippets use names from earlier ones
-            if "distributed" in block and importlib.util.find_spec("distributed") is None:
+            if (
+                "distributed" in block
+                and importlib.util.find_spec("distributed") is None
+            ):
                 pytest.skip("the Dask snippet needs the dask extra")
             exec(compile(block, str(path), "exec"), namespace)
     return blocks, namespace

@@ -1,4 +1,4 @@
-"""The locally linear models: receptive fields, the shared mixture, the direct baseline."""
+"""Locally linear models: receptive fields, the shared mixture, the direct baseline."""
 
 import numpy as np
 import pytest
