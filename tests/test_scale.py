@@ -101,6 +101,7 @@ def test_curvature_gram_in_row_blocks_equals_one_block(monkeypatch):
     )
 
 
+@pytest.mark.bench  # a scale check: 40k samples x 100 features
 def test_whole_fit_memory_stays_near_one_feature_matrix():
     # The whole default fit (k-means, in-place orthonormal features, both
     # starts, curvature penalty, LM) must not hold several n x M arrays at

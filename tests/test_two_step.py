@@ -243,8 +243,11 @@ def test_step2_is_exact_on_shrunk_components_but_not_on_tilted_ones():
 
 def test_several_nullspace_fits_feed_step2_together(attractor_demos):
     X, U, groups = (attractor_demos[k] for k in ("X", "U", "groups"))
+    # A short search (no restarts, 60 iterations): the plumbing is tested here.
     make = lambda k, seed=0: TwoStepNullspaceLearner(  # noqa: E731
-        NullspaceComponentRegressor(RBFFeatures(16), random_state=seed),
+        NullspaceComponentRegressor(
+            RBFFeatures(16), n_restarts=0, max_iter=60, random_state=seed
+        ),
         ConstraintConsistentPolicy(RBFFeatures(16, centers="grid")),
         n_nullspace_fits=k,
     ).fit(X, U, groups)
