@@ -17,7 +17,9 @@ the repository with ``python -m paper reproduce toy|planar|kuka``.
 """
 
 import argparse
+import os
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -138,31 +140,56 @@ def demo(seed=0, n_jobs=None, out=sys.stdout):
     )
 
 
-def main(argv=None):
-    """Entry point of ``python -m sklearn_nullspace`` and ``sklearn-nullspace``."""
+class CommandError(Exception):
+    """A bad input of the command line: reported as one ``error:`` line."""
+
+
+#: First line of every model file written by ``fit``; checked before unpickling.
+MODEL_HEADER = b"sklearn-nullspace model file, format 1\n"
+
+
+def _positive_int(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _n_jobs(text):
+    value = int(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError("must be a nonzero integer (joblib's n_jobs)")
+    return value
+
+
+def build_parser():
+    """The argument parser of ``python -m sklearn_nullspace``."""
     parser = argparse.ArgumentParser(
         prog="python -m sklearn_nullspace",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     p_demo = sub.add_parser("demo", help="fit two-step and direct on built-in data")
     p_demo.add_argument("--seed", type=int, default=0)
-    p_demo.add_argument("--n-jobs", type=int, default=None)
+    p_demo.add_argument("--n-jobs", type=_n_jobs, default=None)
     p_fit = sub.add_parser("fit", help="learn the policy from a CSV of demonstrations")
     p_fit.add_argument("data", help="CSV file, one row per sample")
     p_fit.add_argument("--state", required=True, help="comma-separated state columns")
     p_fit.add_argument("--action", required=True, help="comma-separated action columns")
     p_fit.add_argument("--group", required=True, help="task-space label column")
     p_fit.add_argument(
-        "--rbf", type=int, default=36, help="RBFs per task space (step 1)"
+        "--rbf", type=_positive_int, default=36, help="RBFs per task space (step 1)"
     )
-    p_fit.add_argument("--policy-rbf", type=int, default=100, help="RBFs of the policy")
-    p_fit.add_argument("--n-jobs", type=int, default=None)
-    p_fit.add_argument("--seed", type=int, default=0)
     p_fit.add_argument(
-        "-o", "--output", required=True, help="model file to write (joblib)"
+        "--policy-rbf", type=_positive_int, default=100, help="RBFs of the policy"
     )
+    p_fit.add_argument("--n-jobs", type=_n_jobs, default=None)
+    p_fit.add_argument("--seed", type=int, default=0)
+    p_fit.add_argument("-o", "--output", required=True, help="model file to write")
     p_pred = sub.add_parser(
         "predict", help="apply a fitted model to the states of a CSV"
     )
@@ -174,36 +201,127 @@ def main(argv=None):
         help="task-space label column: also predict nullspace components",
     )
     p_pred.add_argument("-o", "--output", required=True, help="CSV file to write")
-    args = parser.parse_args(argv)
-    if args.command == "fit":
-        return fit_csv(args)
-    if args.command == "predict":
-        return predict_csv(args)
-    demo(seed=args.seed, n_jobs=args.n_jobs)
-    return 0
+    for p in (p_fit, p_pred):
+        p.add_argument(
+            "--force", action="store_true", help="overwrite an existing output file"
+        )
+    return parser
 
 
-def _columns(text):
-    return [name.strip() for name in text.split(",") if name.strip()]
+def main(argv=None):
+    """Entry point of ``python -m sklearn_nullspace`` and ``sklearn-nullspace``.
+
+    Bad input (a missing file or column, a file that is not a model, data
+    the estimators reject) prints one line ``error: ...`` on stderr and
+    returns 2, with the traceback only under ``--debug``. Outputs are
+    written only after the inputs are checked, atomically (a temporary file
+    renamed into place), and an existing output is kept unless ``--force``.
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "fit":
+            return fit_csv(args)
+        if args.command == "predict":
+            return predict_csv(args)
+        demo(seed=args.seed, n_jobs=args.n_jobs)
+        return 0
+    except Exception as exc:  # every failure is reported, none as a traceback
+        if args.debug:
+            raise
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+
+
+def _columns(text, option):
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    if not names:
+        raise CommandError(f"{option} names no column; give them comma-separated.")
+    return names
 
 
 def _read(path, columns):
     import pandas as pd
 
-    frame = pd.read_csv(path)
+    if not os.path.isfile(path):
+        raise CommandError(f"{path}: no such file.")
+    try:
+        frame = pd.read_csv(path)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise CommandError(f"{path}: not a readable CSV file ({exc}).") from exc
     missing = [c for c in columns if c not in frame.columns]
     if missing:
-        raise SystemExit(
+        raise CommandError(
             f"{path}: no column(s) {missing}; it has {list(frame.columns)}"
         )
     return frame
 
 
-def fit_csv(args):
-    """``fit``: learn a TwoStepNullspaceLearner from a CSV and save it."""
+def _check_output(path, force):
+    """Refuse an existing output without ``--force`` and a missing folder."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise CommandError(f"{path}: the folder {folder} does not exist.")
+    if os.path.exists(path) and not force:
+        raise CommandError(f"{path} exists; pass --force to overwrite it.")
+
+
+def _write_atomically(path, write):
+    """``write(file)`` into a temporary file beside ``path``, then rename it."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(
+        dir=folder, prefix=".tmp-", suffix=os.path.basename(path)
+    )
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def save_model(path, model):
+    """Write ``model`` (a dict) as a model file: the header, then a joblib pickle."""
     import joblib
 
-    state, action = _columns(args.state), _columns(args.action)
+    def write(f):
+        f.write(MODEL_HEADER)
+        joblib.dump(model, f)
+
+    _write_atomically(path, write)
+
+
+def load_model(path):
+    """Read a model file written by :func:`save_model`.
+
+    The header is checked before anything is unpickled. Model files are
+    pickles: unpickling runs code, so load only files you trust.
+    """
+    import joblib
+
+    if not os.path.isfile(path):
+        raise CommandError(f"{path}: no such file.")
+    with open(path, "rb") as f:
+        if f.read(len(MODEL_HEADER)) != MODEL_HEADER:
+            raise CommandError(
+                f"{path} is not a model file written by 'python -m sklearn_nullspace "
+                "fit' (or by another version of its format)."
+            )
+        try:
+            saved = joblib.load(f)
+        except Exception as exc:
+            raise CommandError(f"{path}: the model file is damaged ({exc}).") from exc
+    if not isinstance(saved, dict) or not {"model", "state", "action"} <= set(saved):
+        raise CommandError(f"{path}: the model file is damaged (unexpected content).")
+    return saved
+
+
+def fit_csv(args):
+    """``fit``: learn a TwoStepNullspaceLearner from a CSV and save it."""
+    state = _columns(args.state, "--state")
+    action = _columns(args.action, "--action")
+    _check_output(args.output, args.force)
     frame = _read(args.data, state + action + [args.group])
     X, U, groups = frame[state], frame[action].to_numpy(), frame[args.group].to_numpy()
     learner = TwoStepNullspaceLearner(
@@ -216,7 +334,7 @@ def fit_csv(args):
         policy_alphas=POLICY_ALPHAS if len(np.unique(groups)) >= 3 else None,
     )
     learner.fit(X, U, groups)
-    joblib.dump({"model": learner, "state": state, "action": action}, args.output)
+    save_model(args.output, {"model": learner, "state": state, "action": action})
     print(f"fitted on {len(frame)} samples in task spaces {learner.groups_.tolist()}")
     for label, e1 in zip(
         learner.groups_, learner.nullspace_.training_error_, strict=True
@@ -229,10 +347,10 @@ def fit_csv(args):
 
 def predict_csv(args):
     """``predict``: write the learnt policy (and nullspace parts) for a CSV's states."""
-    import joblib
     import pandas as pd
 
-    saved = joblib.load(args.model)
+    _check_output(args.output, args.force)
+    saved = load_model(args.model)
     learner, state, action = saved["model"], saved["state"], saved["action"]
     frame = _read(args.data, state + ([args.group] if args.group else []))
     X = frame[state]
@@ -240,7 +358,9 @@ def predict_csv(args):
     if args.group:
         ns = learner.predict_nullspace(X, frame[args.group].to_numpy())
         out[[f"ns_{a}" for a in action]] = ns
-    out.to_csv(args.output, index=False)
+    if not np.isfinite(out.to_numpy()).all():
+        raise CommandError("the predictions are not finite; nothing was written.")
+    _write_atomically(args.output, lambda f: out.to_csv(f, index=False))
     print(f"wrote {len(out)} rows to {args.output}")
     return 0
 

@@ -5,6 +5,7 @@ import sys
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from sklearn_nullspace import __main__ as cli
 from sklearn_nullspace.__main__ import main
@@ -53,28 +54,93 @@ def test_fit_then_predict_round_trip(tmp_path, capsys):
     assert ((pi - data.pi) ** 2).sum() < 0.5 * (data.pi**2).sum()
 
 
-def test_fit_names_missing_columns(tmp_path):
+def _fit_args(csv, model, *extra, state="x1,x2", action="u1", group="g"):
+    return [
+        "fit",
+        str(csv),
+        "--state",
+        state,
+        "--action",
+        action,
+        "--group",
+        group,
+        "--rbf",
+        "4",
+        "--policy-rbf",
+        "4",
+        "-o",
+        str(model),
+        *extra,
+    ]
+
+
+def _one_error_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    assert "Traceback" not in err[0]
+    return err[0]
+
+
+def test_fit_names_missing_columns(tmp_path, capsys):
     csv = tmp_path / "demos.csv"
     pd.DataFrame({"x1": [0.0], "u1": [1.0]}).to_csv(csv, index=False)
-    try:
-        main(
-            [
-                "fit",
-                str(csv),
-                "--state",
-                "x1,x2",
-                "--action",
-                "u1",
-                "--group",
-                "g",
-                "-o",
-                str(tmp_path / "m.joblib"),
-            ]
-        )
-    except SystemExit as exc:
-        assert "x2" in str(exc) and "'g'" in str(exc)
-    else:
-        raise AssertionError("missing columns were not reported")
+    model = tmp_path / "m.joblib"
+    assert main(_fit_args(csv, model)) == 2
+    line = _one_error_line(capsys)
+    assert "x2" in line and "'g'" in line
+    assert not model.exists()  # nothing written
+
+
+@pytest.mark.parametrize(
+    "content",
+    [b"", b"not a model", b"\x78\x9c\x01\x02", cli.MODEL_HEADER + b"\x80\x04junk"],
+    ids=["empty", "text", "zlib-like", "damaged-pickle"],
+)
+def test_predict_refuses_files_that_are_not_models(tmp_path, capsys, content):
+    model, csv = tmp_path / "m.joblib", tmp_path / "s.csv"
+    model.write_bytes(content)
+    pd.DataFrame({"x1": [0.0]}).to_csv(csv, index=False)
+    out = tmp_path / "out.csv"
+    assert main(["predict", str(model), str(csv), "-o", str(out)]) == 2
+    assert "model file" in _one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_bad_paths_and_options_give_one_error_line(tmp_path, capsys):
+    csv = tmp_path / "demos.csv"
+    pd.DataFrame({"x1": [0.0], "u1": [1.0], "g": [0]}).to_csv(csv, index=False)
+    assert main(_fit_args(tmp_path / "missing.csv", tmp_path / "m")) == 2
+    assert "no such file" in _one_error_line(capsys)
+    assert main(_fit_args(csv, tmp_path / "m", state=" , ")) == 2
+    assert "--state" in _one_error_line(capsys)
+    assert main(_fit_args(csv, tmp_path / "no" / "folder" / "m")) == 2
+    assert "does not exist" in _one_error_line(capsys)
+    # Data the estimator rejects (one sample per group) is reported too.
+    assert main(_fit_args(csv, tmp_path / "m", state="x1")) == 2
+    assert "sample" in _one_error_line(capsys)
+    with pytest.raises(SystemExit):  # argparse refuses non-positive counts
+        main(_fit_args(csv, tmp_path / "m", "--rbf", "0"))
+
+
+def test_existing_outputs_are_kept_without_force(tmp_path, capsys):
+    data = make_toy(n_trajectories=4, n_steps=10, random_state=0, as_frame=True)
+    csv = tmp_path / "demos.csv"
+    data.frame.to_csv(csv, index=False)
+    state, action = ",".join(data.X.columns), ",".join(data.U.columns)
+    model = tmp_path / "model.joblib"
+    model.write_text("keep me")
+    args = _fit_args(csv, model, state=state, action=action, group="group")
+    assert main(args) == 2
+    assert "--force" in _one_error_line(capsys)
+    assert model.read_text() == "keep me"
+    assert main([*args, "--force"]) == 0
+    assert model.read_bytes().startswith(cli.MODEL_HEADER)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".tmp")] == []
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    with pytest.raises(cli.CommandError, match="no such file"):
+        main(["--debug", *_fit_args(tmp_path / "missing.csv", tmp_path / "m")])
 
 
 def test_package_imports_neither_matplotlib_nor_tqdm():
