@@ -8,6 +8,7 @@ their ``Source`` metadata.
 import csv
 import os
 import subprocess
+import tempfile
 from functools import cache
 
 import numpy as np
@@ -109,17 +110,39 @@ def _call_indexed(func, task):
         return i, func(**task)
 
 
+def _atomic(path, write, mode="w"):
+    """``write(file)`` into a temporary file beside ``path``, then rename it.
+
+    A run that fails or is interrupted leaves the previous file in place.
+    """
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(
+        dir=folder, prefix=".tmp-", suffix=os.path.basename(path)
+    )
+    try:
+        with os.fdopen(fd, mode, **({"newline": ""} if "b" not in mode else {})) as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return path
+
+
 def write_csv(path, rows):
     """Write a list of dicts (same keys, in order of the first row) as CSV.
 
     A ``commit`` column records :func:`commit_stamp`.
     """
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fields = list(rows[0]) + ["commit"]
-    with open(path, "w", newline="") as f:
+
+    def write(f):
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         writer.writerows(dict(row, commit=commit_stamp()) for row in rows)
+
+    return _atomic(path, write)
 
 
 def write_markdown(path, lines):
@@ -127,22 +150,18 @@ def write_markdown(path, lines):
 
     The first line after the title records :func:`commit_stamp`.
     """
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     lines = list(lines)
     at = 1 if lines and lines[0].startswith("#") else 0
     lines[at:at] = ["", f"Commit: `{commit_stamp()}`."]
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    return path
+    return _atomic(path, lambda f: f.write("\n".join(lines) + "\n"))
 
 
 def save_figure(fig, path):
     """Save a matplotlib figure as PNG with the commit in its metadata."""
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(
-        path, dpi=120, metadata={"Source": f"sklearn-nullspace {commit_stamp()}"}
+    metadata = {"Source": f"sklearn-nullspace {commit_stamp()}"}
+    return _atomic(
+        path, lambda f: fig.savefig(f, format="png", dpi=120, metadata=metadata), "wb"
     )
-    return path
 
 
 def mean_sd(values, fmt="{:.2e}"):

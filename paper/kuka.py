@@ -156,6 +156,23 @@ __all__ = [
     "write_tables",
 ]
 
+#: The files :func:`run` writes into its output folder.
+OUTPUTS = {
+    "trials_csv": "kuka_trials.csv",
+    "tables_md": "kuka_tables.md",
+}
+
+#: Files written by the development runs of ``python -m paper kuka RUN``
+#: (``{p:g}``: the policy's exponent).
+RUN_FILES = {
+    "select": "kuka_anchor_selection_p{p:g}.md",
+    "models": "kuka_model_selection_p{p:g}.md",
+    "sweep": "kuka_anchor_sweep.md",
+    "protocol": "kuka_protocol.md",
+    "ensemble": "kuka_ensemble.md",
+    "compare": "comparison.md",
+}
+
 POLICIES = (2.0, 1.8, 1.5)
 TASK_SPACES = ("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
 SPACE_NAMES = {
@@ -585,10 +602,7 @@ def run(
         progress=progress,
         **trial_kw,
     )
-    paths = {
-        "trials_csv": os.path.join(out, "kuka_trials.csv"),
-        "tables_md": os.path.join(out, "kuka_tables.md"),
-    }
+    paths = {key: os.path.join(out, name) for key, name in OUTPUTS.items()}
     write_csv(paths["trials_csv"], uniform_rows(rows))
     wall = time.perf_counter() - start
     write_tables(rows, paths["tables_md"], wall_seconds=wall, n_trials=n_trials)
@@ -671,7 +685,7 @@ def run_anchor_selection(
         "",
         f"Chosen (highest score): anchor = {best}.",
     ]
-    path = os.path.join(out, f"kuka_anchor_selection_p{p:g}.md")
+    path = os.path.join(out, RUN_FILES["select"].format(p=p))
     write_markdown(path, lines)
     return candidates[best]["nullspace__anchor"], path
 
@@ -760,7 +774,7 @@ def run_model_selection(
         "",
         f"Chosen (highest score): {best}.",
     ]
-    path = os.path.join(out, f"kuka_model_selection_p{p:g}.md")
+    path = os.path.join(out, RUN_FILES["models"].format(p=p))
     write_markdown(path, lines)
     return best, path
 
@@ -948,7 +962,7 @@ def run_anchor_sweep(
             + " | ".join(f"{paper[s]['novel'][0]:.3f}" for s in TASK_SPACES)
             + " | |"
         )
-    path = os.path.join(out, "kuka_anchor_sweep.md")
+    path = os.path.join(out, RUN_FILES["sweep"])
     return write_markdown(path, lines)
 
 
@@ -1140,7 +1154,7 @@ def run_protocol_check(
                 f"| {p:g} | {lever:.2f} | {name} | {share:.4f} | {norm:.3f} | "
                 f"{_beside_paper(p, nupe, ncpe)} |"
             )
-    path = os.path.join(out, "kuka_protocol.md")
+    path = os.path.join(out, RUN_FILES["protocol"])
     return write_markdown(path, lines)
 
 
@@ -1296,7 +1310,7 @@ def run_ensemble_check(
             "| "
             f"{min(cosines):.2f} | {np.mean(cosines):.2f} | {max(cosines):.2f} |"
         )
-    path = os.path.join(out, "kuka_ensemble.md")
+    path = os.path.join(out, RUN_FILES["ensemble"])
     return write_markdown(path, text)
 
 
@@ -1354,4 +1368,4 @@ def compare_runs(base=None, other=None, out=None):
             f"{mean_sd(novel['other'].nCPE, '{:.3f}')} | {direct.nCPE.mean():.3f} | "
             f"{paper_cell(paper, '{:.3f}')} |"
         )
-    return write_markdown(os.path.join(out, "comparison.md"), lines)
+    return write_markdown(os.path.join(out, RUN_FILES["compare"]), lines)

@@ -90,6 +90,14 @@ __all__ = [
     "write_tables",
 ]
 
+#: The files :func:`run` writes into its output folder.
+OUTPUTS = {
+    "trials_csv": "planar_trials.csv",
+    "tables_md": "planar_tables.md",
+    "fig5_csv": "planar_fig5.csv",
+    "fig5_png": "planar_fig5.png",
+}
+
 SEEN_TASK_SPACES = ("xy", "x_theta", "y_theta")
 UNSEEN_TASK_SPACES = ("x", "y", "theta")
 SPACE_NAMES = {
@@ -943,12 +951,7 @@ def run(
         progress=progress,
     )
     runs, fig_rows = run_fig5(models, n_steps=fig_steps)
-    paths = {
-        "trials_csv": os.path.join(out, "planar_trials.csv"),
-        "tables_md": os.path.join(out, "planar_tables.md"),
-        "fig5_csv": os.path.join(out, "planar_fig5.csv"),
-        "fig5_png": os.path.join(out, "planar_fig5.png"),
-    }
+    paths = {key: os.path.join(out, name) for key, name in OUTPUTS.items()}
     write_csv(paths["trials_csv"], uniform_rows(rows))
     write_csv(paths["fig5_csv"], fig_rows)
     plot_fig5(runs, paths["fig5_png"])

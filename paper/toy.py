@@ -78,6 +78,14 @@ __all__ = [
     "write_tables",
 ]
 
+#: The files :func:`run` writes into its output folder.
+OUTPUTS = {
+    "trials_csv": "toy_trials.csv",
+    "tables_md": "toy_tables.md",
+    "fig4_csv": "toy_fig4.csv",
+    "fig4_png": "toy_fig4.png",
+}
+
 POLICIES = ("linear", "sinusoidal", "limit_cycle")
 POLICY_NAMES = {
     "linear": "Linear",
@@ -778,12 +786,7 @@ def run(
         trajectory_counts=trajectory_counts,
         progress=progress,
     )
-    paths = {
-        "trials_csv": os.path.join(out, "toy_trials.csv"),
-        "tables_md": os.path.join(out, "toy_tables.md"),
-        "fig4_csv": os.path.join(out, "toy_fig4.csv"),
-        "fig4_png": os.path.join(out, "toy_fig4.png"),
-    }
+    paths = {key: os.path.join(out, name) for key, name in OUTPUTS.items()}
     write_csv(paths["trials_csv"], uniform_rows(rows))
     write_csv(paths["fig4_csv"], uniform_rows(fig_rows))
     plot_fig4(fig_rows, paths["fig4_png"])

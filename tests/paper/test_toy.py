@@ -103,20 +103,55 @@ def test_cli_reproduce_dispatches(monkeypatch, capsys, tmp_path):
         cli.main(["reproduce", "no-such-experiment"])
 
 
-def test_cli_refuses_nullspace_fits_for_other_experiments(tmp_path):
-    with pytest.raises(ValueError, match="kuka experiment only"):
-        cli.main(
-            [
-                "reproduce",
-                "toy",
-                "--trials",
-                "1",
-                "--nullspace-fits",
-                "2",
-                "--out",
-                str(tmp_path),
-            ]
-        )
+def _error_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    return err[0]
+
+
+def test_cli_refuses_nullspace_fits_for_other_experiments(tmp_path, capsys):
+    args = ["reproduce", "toy", "--trials", "1", "--nullspace-fits", "2"]
+    assert cli.main([*args, "--out", str(tmp_path / "out")]) == 2
+    assert "kuka experiment only" in _error_line(capsys)
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_cli_refuses_bad_counts_before_writing(tmp_path, capsys):
+    for trials in ("0", "-1", "x"):
+        with pytest.raises(SystemExit):
+            cli.main(
+                ["reproduce", "toy", "--trials", trials, "--out", str(tmp_path / "o")]
+            )
+        assert "--trials" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_keeps_an_earlier_run_without_force(monkeypatch, capsys, tmp_path):
+    (tmp_path / "toy_tables.md").write_text("an earlier run")
+    calls = []
+    monkeypatch.setitem(EXPERIMENTS, "toy", lambda **kw: calls.append(kw) or {})
+    assert cli.main(["reproduce", "toy", "--out", str(tmp_path)]) == 2
+    assert "--force" in _error_line(capsys) and not calls
+    assert cli.main(["reproduce", "toy", "--out", str(tmp_path), "--force"]) == 0
+    assert len(calls) == 1
+    # The development runs check the files they would write the same way.
+    (tmp_path / "kuka_anchor_sweep.md").write_text("an earlier run")
+    assert cli.main(["kuka", "sweep", "--out", str(tmp_path)]) == 2
+    assert "kuka_anchor_sweep.md" in _error_line(capsys)
+
+
+def test_result_files_are_written_atomically_with_their_commit(tmp_path):
+    from paper._common import commit_stamp, write_csv, write_markdown
+
+    md = write_markdown(str(tmp_path / "t.md"), ["# Title", "", "body"])
+    assert open(md).read().splitlines()[:3] == [
+        "# Title",
+        "",
+        f"Commit: `{commit_stamp()}`.",
+    ]
+    csv = write_csv(str(tmp_path / "t.csv"), [{"a": 1.5}])
+    assert pd.read_csv(csv).to_dict("records") == [{"a": 1.5, "commit": commit_stamp()}]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.md"]
 
 
 def test_cli_runs_as_a_module_from_the_repository():
