@@ -51,8 +51,14 @@ def _weights(sample_weight, n):
         sample_weight, ensure_2d=False, dtype=np.float64, input_name="sample_weight"
     )
     check_consistent_length(w, np.empty(n))
+    if w.ndim != 1:
+        raise ValueError(f"sample_weight must be 1-D, got shape {w.shape}.")
     if np.any(w < 0):
         raise ValueError("sample_weight must be non-negative.")
+    if not np.any(w > 0):
+        raise ValueError(
+            "sample_weight is zero for every sample: the weighted error is undefined."
+        )
     return w
 
 

@@ -506,3 +506,17 @@ def test_metrics_with_zero_rows():
     proj = ((u * v).sum(1) / np.where(vv > 0, vv, 1.0))[:, None] * v
     expected = ((proj - v) ** 2).sum(1).mean() / u.var(axis=0).sum()
     assert np.isclose(metrics.projection_error(u, v), expected)
+
+
+@pytest.mark.parametrize("name", list(SUPERVISED))
+@pytest.mark.parametrize(
+    "weights, message",
+    [(np.zeros, "zero for every sample"), (lambda n: -np.ones(n), "non-negative")],
+    ids=["zeros", "negative"],
+)
+def test_score_rejects_weights_that_weigh_nothing(fitted, toy, name, weights, message):
+    # Used to raise ZeroDivisionError (numpy's weighted average of nothing).
+    X, U, g = toy
+    args = (X, U, g) if name in GROUPED else (X, U)
+    with pytest.raises(ValueError, match=message):
+        fitted[name].score(*args, sample_weight=weights(len(X)))
