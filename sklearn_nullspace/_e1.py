@@ -178,13 +178,14 @@ class E1Problem:
         )
 
 
-def local_linear_problems(X, U, sigma2, alpha, rcond):
+def local_linear_problems(X, U, sigma2, alpha, rcond, sample_weight=None):
     """The E1 problems of one group's locally linear model (paper Sec. III-B).
 
     Each local model is fitted on the samples its receptive field weights
     more than ``_MIN_WEIGHT``, with those weights, in the features
     ``(x - c_m, 1)``; a field holding less weight than
     ``_MIN_EFFECTIVE_SAMPLES`` samples per parameter column is skipped.
+    ``sample_weight`` multiplies the receptive-field weights.
 
     Returns
     -------
@@ -195,6 +196,8 @@ def local_linear_problems(X, U, sigma2, alpha, rcond):
     """
     centers = place_centers(X, sigma2)
     weights = receptive_weights(X, centers, sigma2)
+    if sample_weight is not None:
+        weights *= sample_weight[:, None]
     skipped = np.zeros(len(centers), dtype=bool)
     problems = []
     for m in range(len(centers)):

@@ -22,7 +22,11 @@ from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import (
+    _check_sample_weight,
+    check_is_fitted,
+    validate_data,
+)
 
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._e1 import E1Problem, local_linear_problems
@@ -227,7 +231,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.random_state = random_state
         self.verbose = verbose
 
-    def fit(self, X, y, groups=None):
+    def fit(self, X, y, groups=None, sample_weight=None):
         """Fit one nullspace-component model per group.
 
         Parameters
@@ -238,6 +242,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             Observed actions ``u``.
         groups : array-like of shape (n_samples,), default=None
             Task-space label of each sample; ``None`` means one group.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Weight of each sample in E1 (the starting fits' neighbourhoods and
+            the basis's centres use the states unweighted).
 
         Returns
         -------
@@ -250,6 +257,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         U, self._y_1d = as_2d_targets(Y)
         groups = check_groups(groups, len(X))
         self.groups_ = np.unique(groups)
+        w = _check_weights(sample_weight, X, groups, self.groups_)
         rng = check_random_state(self.random_state)
         basis_seed = rng.randint(np.iinfo(np.int32).max)
 
@@ -258,19 +266,19 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         problems, locals_ = [], {}
         for label in self.groups_:
             mask = groups == label
-            Xg, Ug = X[mask], U[mask]
+            Xg, Ug, wg = X[mask], U[mask], None if w is None else w[mask]
             _check_group_data(label, Xg, Ug, self.model)
             targets = [Ug] if self.anchor > 0 else initial_targets(Xg, Ug, self.init)
             wide = WideTargets(Xg, Ug) if self.init in ("auto", "differences") else None
             if self.model == "parametric":
                 locals_[label], problem = self._parametric_problem(
-                    label, Xg, Ug, basis_seed
+                    label, Xg, Ug, wg, basis_seed
                 )
                 escape = wide and wide.rows(slice(None))
                 problems.append((problem, targets, escape, (label, 0)))
                 continue
             centers, skipped, local = local_linear_problems(
-                Xg, Ug, self.sigma2, self.alpha, _RCOND
+                Xg, Ug, self.sigma2, self.alpha, _RCOND, sample_weight=wg
             )
             if skipped.all():
                 raise ValueError(
@@ -299,10 +307,10 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 base = [sub.least_squares(T) for T in targets]
                 starts.append((base, perturbed_starts(base, self.n_restarts, rng)))
             results = search(subs, starts, [p[2] for p in problems], **fit_kw)
-        self._store(X, U, groups, problems, results, locals_)
+        self._store(X, U, groups, w, problems, results, locals_)
         return self
 
-    def _parametric_problem(self, label, Xg, Ug, basis_seed):
+    def _parametric_problem(self, label, Xg, Ug, wg, basis_seed):
         """The fitted basis of one group and its E1 problem."""
         basis = clone(self.basis) if self.basis is not None else RBFFeatures()
         _seed_basis(basis, basis_seed)
@@ -323,11 +331,11 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         smoothing = 0.0 if self.anchor > 0 else self.smoothing
         owned = not np.may_share_memory(features, Xg)
         problem = E1Problem(
-            features, Ug, None, self.alpha, _RCOND, smoothing, curvature, owned
+            features, Ug, wg, self.alpha, _RCOND, smoothing, curvature, owned
         )
         return basis, problem
 
-    def _store(self, X, U, groups, problems, results, locals_):
+    def _store(self, X, U, groups, w, problems, results, locals_):
         n_groups = len(self.groups_)
         self.n_iter_ = np.zeros(n_groups, dtype=int)
         self.converged_ = np.ones(n_groups, dtype=bool)
@@ -446,6 +454,20 @@ def _components(model, sigma2, locals_, coefs):
         stacked = np.stack([coefs[label][m] for m in used])
         components[label] = LocalLinearMixture(centers[used], sigma2, stacked)
     return components
+
+
+def _check_weights(sample_weight, X, groups, labels):
+    """Validated sample weights (None if None); every group must weigh something."""
+    if sample_weight is None:
+        return None
+    w = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
+    for label in labels:
+        if not np.any(w[groups == label] > 0):
+            raise ValueError(
+                f"sample_weight is zero for every sample of group {_label(label)!r}: "
+                "nothing to fit there."
+            )
+    return w
 
 
 def _check_group_data(label, Xg, Ug, model):

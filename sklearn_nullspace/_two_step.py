@@ -122,7 +122,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             else NullspaceComponentRegressor()
         )
 
-    def fit(self, X, y, groups=None):
+    def fit(self, X, y, groups=None, sample_weight=None):
         """Fit step 1 per group, then step 2 on all step-1 predictions.
 
         Parameters
@@ -133,6 +133,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             Observed actions.
         groups : array-like of shape (n_samples,), default=None
             Task-space label of each sample; ``None`` means one task space.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Weight of each sample in both steps (and in the selection of
+            ``policy_alphas``).
 
         Returns
         -------
@@ -142,8 +145,10 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         self._validate_params()
         X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
         groups = check_groups(groups, len(X))
+        weighted = {} if sample_weight is None else {"sample_weight": sample_weight}
         self.nullspace_fits_ = [
-            step1.fit(X, Y, groups=groups) for step1 in self._nullspace_estimators()
+            step1.fit(X, Y, groups=groups, **weighted)
+            for step1 in self._nullspace_estimators()
         ]
         self.nullspace_ = self.nullspace_fits_[0]
         self.groups_ = self.nullspace_.groups_
@@ -152,6 +157,8 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         k = len(self.nullspace_fits_)
         stack = (lambda a: np.concatenate([a] * k)) if k > 1 else np.asarray
         X_all, groups_all = stack(X), stack(groups)
+        if weighted:
+            weighted = {"sample_weight": stack(np.asarray(sample_weight, dtype=float))}
         policy = (
             clone(self.policy)
             if self.policy is not None
@@ -160,10 +167,10 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         if self.policy_alphas is not None:
             U = stack(np.asarray(Y, dtype=np.float64)).reshape(V.shape)
             alpha, self.policy_alpha_errors_ = select_policy_alpha(
-                policy, X_all, U, V, groups_all, self.policy_alphas
+                policy, X_all, U, V, groups_all, self.policy_alphas, **weighted
             )
             policy.set_params(alpha=alpha)
-        self.policy_ = policy.fit(X_all, V)
+        self.policy_ = policy.fit(X_all, V, **weighted)
         return self
 
     def _nullspace_estimators(self):
@@ -308,7 +315,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         return tags
 
 
-def select_policy_alpha(policy, X, U, V, groups, alphas):
+def select_policy_alpha(policy, X, U, V, groups, alphas, sample_weight=None):
     """Choose step 2's ridge by leave-one-task-space-out consistency.
 
     For each task space ``k`` and each ``alpha``, a clone of ``policy`` is
@@ -333,6 +340,8 @@ def select_policy_alpha(policy, X, U, V, groups, alphas):
         Task-space labels; at least two distinct.
     alphas : sequence of float
         Candidate ridge penalties.
+    sample_weight : ndarray of shape (n_samples,), default=None
+        Sample weights of the fits and of the held-out errors.
 
     Returns
     -------
@@ -356,20 +365,24 @@ def select_policy_alpha(policy, X, U, V, groups, alphas):
         )
     norms = np.linalg.norm(V, axis=1)
     directions = V / np.where(norms > 0, norms, 1.0)[:, None]
+    w = None if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)
     errors = np.zeros(len(alphas))
     for label in labels:
         held = groups == label
-        total = total_variance(U[held])
+        w_fit, w_held = (None, None) if w is None else (w[~held], w[held])
+        total = total_variance(U[held], sample_weight=w_held)
         if hasattr(policy, "_fit_path"):
             # One factorisation per held-out task space; each alpha is one small solve.
-            path = clone(policy)._fit_path(X[~held], V[~held], None, list(alphas))
+            path = clone(policy)._fit_path(X[~held], V[~held], w_fit, list(alphas))
         else:
+            weighted = {} if w is None else {"sample_weight": w_fit}
             path = [
-                clone(policy).set_params(alpha=a).fit(X[~held], V[~held])
+                clone(policy).set_params(alpha=a).fit(X[~held], V[~held], **weighted)
                 for a in alphas
             ]
         for i, fitted in enumerate(path):
             pi = np.asarray(fitted.predict(X[held])).reshape(-1, U.shape[1])
             sq = np.einsum("ij,ij->i", directions[held], U[held] - pi) ** 2
-            errors[i] += sq.mean() / max(total, np.finfo(float).tiny) / len(labels)
+            error = np.average(sq, weights=w_held)
+            errors[i] += error / max(total, np.finfo(float).tiny) / len(labels)
     return float(alphas[int(np.argmin(errors))]), errors

@@ -43,7 +43,20 @@ ESTIMATORS = [
     TwoStepNullspaceLearner(_nullspace(), ConstraintConsistentPolicy(_rbf())),
 ]
 
+_STEP1_WEIGHTS = (
+    "the k-means RBF basis and the local-differences starts use the states "
+    "unweighted, so repeating a row moves the centres and the starting fits; "
+    "the weighted E1 itself passes with LinearFeatures: "
+    "test_step1_weights_act_like_repeated_rows."
+)
+
 EXPECTED_FAILED_CHECKS = {
+    NullspaceComponentRegressor: {
+        "check_sample_weight_equivalence_on_dense_data": _STEP1_WEIGHTS
+    },
+    TwoStepNullspaceLearner: {
+        "check_sample_weight_equivalence_on_dense_data": _STEP1_WEIGHTS
+    },
     ConstraintConsistentPolicy: {
         "check_sample_weight_equivalence_on_dense_data": (
             "the RBF basis (k-means centres, mean-distance width) is fitted on "

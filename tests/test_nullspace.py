@@ -154,3 +154,37 @@ def test_escape_leaves_a_wrong_way_local_minimum(seed, group, monkeypatch):
     assert with_escape.training_error_[0] < 0.05 * without.training_error_[0]
     assert nullspace_error(ns, with_escape.predict(X)) < 1e-3
     assert nullspace_error(ns, without.predict(X)) > 5e-3
+
+
+def test_step1_weights_act_like_repeated_rows(attractor_demos):
+    # A linear policy under a constant constraint: ns is exactly linear in x,
+    # so both fits reach E1 = 0 and must agree whatever their starts.
+    d = attractor_demos
+    X, U, g = d["X"], d["U"], d["groups"]
+    repeats = np.random.default_rng(0).integers(1, 4, size=len(X))
+    est = NullspaceComponentRegressor(LinearFeatures(), random_state=0)
+    weighted = est.fit(X, U, g, sample_weight=repeats)
+    repeated = NullspaceComponentRegressor(LinearFeatures(), random_state=0).fit(
+        np.repeat(X, repeats, 0), np.repeat(U, repeats, 0), np.repeat(g, repeats)
+    )
+    np.testing.assert_allclose(
+        weighted.predict(X, g), repeated.predict(X, g), rtol=1e-8, atol=1e-12
+    )
+
+
+def test_step1_weights_leave_out_corrupted_samples(attractor_demos):
+    # A quarter of one group's actions replaced by noise: weighted out, the
+    # fit recovers ns on the clean samples; left in, it does not.
+    d = attractor_demos
+    mask = d["groups"] == 0
+    X, U, ns = d["X"][mask], d["U"][mask].copy(), d["ns"][mask]
+    bad = np.arange(len(X)) % 4 == 0
+    U[bad] = np.random.default_rng(1).normal(scale=0.5, size=U[bad].shape)
+    est = NullspaceComponentRegressor(LinearFeatures(), random_state=0)
+    clean = est.fit(X, U, sample_weight=(~bad).astype(float)).predict(X)
+    dirty = NullspaceComponentRegressor(LinearFeatures(), random_state=0).fit(X, U)
+    assert nullspace_error(ns[~bad], clean[~bad]) < 1e-10
+    assert nullspace_error(ns[~bad], dirty.predict(X)[~bad]) > 1e-3
+    g = d["groups"]
+    with pytest.raises(ValueError, match="zero for every sample of group 0"):
+        est.fit(d["X"], d["U"], g, sample_weight=(g != 0).astype(float))

@@ -279,3 +279,23 @@ def test_several_nullspace_fits_need_a_random_state(attractor_demos):
     est = TwoStepNullspaceLearner(KNeighborsRegressor(), n_nullspace_fits=2)
     with pytest.raises(ValueError, match="random_state"):
         est.fit(X, U, groups)
+
+
+def test_weights_reach_both_steps(attractor_demos):
+    X, U, groups = (attractor_demos[k] for k in ("X", "U", "groups"))
+    w = np.random.default_rng(0).uniform(0.5, 2.0, size=len(X))
+    learner = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(LinearFeatures(), random_state=0),
+        ConstraintConsistentPolicy(LinearFeatures(), alpha=1e-8),
+        policy_alphas=[1e-8, 1e-4],
+    ).fit(X, U, groups, sample_weight=w)
+    step1 = NullspaceComponentRegressor(LinearFeatures(), random_state=0)
+    step1.fit(X, U, groups, sample_weight=w)
+    np.testing.assert_array_equal(
+        learner.predict_nullspace(X, groups), step1.predict(X, groups)
+    )
+    V = step1.predict(X, groups)
+    policy = ConstraintConsistentPolicy(LinearFeatures(), alpha=learner.policy_.alpha_)
+    policy.fit(X, V, sample_weight=w)
+    np.testing.assert_allclose(learner.predict(X), policy.predict(X), rtol=1e-12)
+    assert learner.policy_alpha_errors_.shape == (2,)
