@@ -14,7 +14,13 @@ from scipy.spatial.distance import cdist, pdist
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.cluster import KMeans
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted
+
+from sklearn_nullspace._validation import (
+    MAX_MAGNITUDE,
+    MIN_MAGNITUDE,
+    validate_states,
+)
 
 __all__ = ["RBFFeatures", "LinearFeatures"]
 
@@ -89,7 +95,7 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
         "n_centers": [Interval(numbers.Integral, 1, None, closed="left")],
         "width": [
             StrOptions({"mean_distance"}),
-            Interval(numbers.Real, 0, None, closed="neither"),
+            Interval(numbers.Real, MIN_MAGNITUDE, MAX_MAGNITUDE, closed="both"),
         ],
         "centers": [StrOptions({"kmeans", "grid"})],
         "normalize": ["boolean"],
@@ -127,7 +133,7 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
             The fitted transformer.
         """
         self._validate_params()
-        X = validate_data(self, X, dtype=[np.float64, np.float32])
+        X = validate_states(self, X, reset=True, dtype=[np.float64, np.float32])
         if self.centers == "grid":
             self.centers_ = self._grid_centers(X)
         else:
@@ -177,7 +183,7 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self)
         X = np.asarray(
-            validate_data(self, X, reset=False, dtype=[np.float64, np.float32]),
+            validate_states(self, X, dtype=[np.float64, np.float32]),
             dtype=np.float64,
         )
         phi = np.empty((len(X), len(self.centers_)))
@@ -245,7 +251,7 @@ class LinearFeatures(TransformerMixin, BaseEstimator):
         self : LinearFeatures
             The fitted transformer.
         """
-        validate_data(self, X, dtype=[np.float64, np.float32])
+        validate_states(self, X, reset=True, dtype=[np.float64, np.float32])
         return self
 
     def transform(self, X):
@@ -262,7 +268,7 @@ class LinearFeatures(TransformerMixin, BaseEstimator):
             ``(x, 1)`` per row, float64.
         """
         check_is_fitted(self)
-        X = validate_data(self, X, reset=False, dtype=[np.float64, np.float32])
+        X = validate_states(self, X, dtype=[np.float64, np.float32])
         return np.column_stack([np.asarray(X, dtype=np.float64), np.ones(len(X))])
 
     def get_feature_names_out(self, input_features=None):

@@ -23,10 +23,12 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import (
     _check_sample_weight,
     check_is_fitted,
-    validate_data,
 )
 
-from sklearn_nullspace._validation import as_2d_targets
+from sklearn_nullspace._validation import (
+    validate_states,
+    validate_states_targets,
+)
 
 __all__ = ["LocalLinearRegressor"]
 
@@ -175,9 +177,7 @@ class LocalLinearRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
             The fitted estimator.
         """
         self._validate_params()
-        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
-        X = np.asarray(X, dtype=np.float64)
-        Y, self._y_1d = as_2d_targets(Y)
+        X, Y, self._y_1d = validate_states_targets(self, X, y)
         w = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
         if not np.any(w > 0):
             raise ValueError("sample_weight is zero for every sample: nothing to fit.")
@@ -214,6 +214,6 @@ class LocalLinearRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         y : ndarray of shape (n_samples, n_outputs) or (n_samples,)
         """
         check_is_fitted(self)
-        X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
+        X = np.asarray(validate_states(self, X), dtype=np.float64)
         out = LocalLinearMixture(self.centers_, self.sigma2, self.coefs_).predict(X)
         return out[:, 0] if self._y_1d else out

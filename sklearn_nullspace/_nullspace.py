@@ -25,7 +25,6 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import (
     _check_sample_weight,
     check_is_fitted,
-    validate_data,
 )
 
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
@@ -35,10 +34,11 @@ from sklearn_nullspace._penalties import curvature_gram
 from sklearn_nullspace._search import run_anchored, search
 from sklearn_nullspace._starts import WideTargets, initial_targets, perturbed_starts
 from sklearn_nullspace._validation import (
-    as_2d_targets,
     check_groups,
     check_known_groups,
     check_targets,
+    validate_states,
+    validate_states_targets,
 )
 from sklearn_nullspace.metrics import projection_error
 
@@ -252,9 +252,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             The fitted estimator.
         """
         self._validate_params()
-        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
-        X = np.asarray(X, dtype=np.float64)
-        U, self._y_1d = as_2d_targets(Y)
+        X, U, self._y_1d = validate_states_targets(self, X, y)
         groups = check_groups(groups, len(X))
         self.groups_ = np.unique(groups)
         w = _check_weights(sample_weight, X, groups, self.groups_)
@@ -383,7 +381,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             Predicted nullspace components.
         """
         check_is_fitted(self)
-        X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
+        X = np.asarray(validate_states(self, X), dtype=np.float64)
         groups = _predict_groups(groups, self.groups_, len(X))
         out = None
         for label in np.unique(groups):

@@ -34,7 +34,6 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import (
     _check_sample_weight,
     check_is_fitted,
-    validate_data,
 )
 
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
@@ -51,7 +50,11 @@ from sklearn_nullspace._local import (
     receptive_weights,
     with_bias,
 )
-from sklearn_nullspace._validation import as_2d_targets, check_targets
+from sklearn_nullspace._validation import (
+    check_targets,
+    validate_states,
+    validate_states_targets,
+)
 from sklearn_nullspace.metrics import inconsistency_error
 
 __all__ = ["ConstraintConsistentPolicy"]
@@ -307,9 +310,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         :func:`select_policy_alpha` cheap).
         """
         self._validate_params()
-        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
-        X = np.asarray(X, dtype=np.float64)
-        V, self._y_1d = as_2d_targets(Y)
+        X, V, self._y_1d = validate_states_targets(self, X, y)
         w = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
         if not np.any(w > 0):
             raise ValueError("sample_weight is zero for every sample: nothing to fit.")
@@ -382,7 +383,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             Policy outputs.
         """
         check_is_fitted(self)
-        X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
+        X = np.asarray(validate_states(self, X), dtype=np.float64)
         if self.model == "parametric":
             out = linear_in_features(self.basis_, X, self.coef_)
         else:

@@ -3,6 +3,7 @@
 import numbers
 
 import numpy as np
+from scipy.sparse import issparse
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval
@@ -10,7 +11,12 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
 from sklearn_nullspace._policy import ConstraintConsistentPolicy
-from sklearn_nullspace._validation import check_groups, check_targets
+from sklearn_nullspace._validation import (
+    check_groups,
+    check_scale,
+    check_targets,
+    validate_states,
+)
 from sklearn_nullspace.metrics import total_variance
 
 __all__ = ["TwoStepNullspaceLearner", "select_policy_alpha"]
@@ -143,7 +149,11 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             The fitted estimator.
         """
         self._validate_params()
+        if issparse(y):
+            raise TypeError("y is a sparse matrix; the actions must be dense.")
         X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True)
+        check_scale(X, "X")
+        check_scale(Y, "y")
         groups = check_groups(groups, len(X))
         weighted = {} if sample_weight is None else {"sample_weight": sample_weight}
         self.nullspace_fits_ = [
@@ -199,7 +209,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         pi : ndarray of shape (n_samples, d) or (n_samples,)
         """
         check_is_fitted(self)
-        X = validate_data(self, X, reset=False)
+        X = validate_states(self, X)
         return self.policy_.predict(X)
 
     def predict_nullspace(self, X, groups=None):
@@ -217,7 +227,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         ns : ndarray of shape (n_samples, d) or (n_samples,)
         """
         check_is_fitted(self)
-        X = validate_data(self, X, reset=False)
+        X = validate_states(self, X)
         return self.nullspace_.predict(X, groups=groups)
 
     def decompose(self, X, Y, groups=None):
@@ -280,7 +290,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         score : float
         """
         check_is_fitted(self)
-        X = np.asarray(validate_data(self, X, reset=False), dtype=np.float64)
+        X = np.asarray(validate_states(self, X), dtype=np.float64)
         pi = np.asarray(self.policy_.predict(X)).reshape(len(X), -1)
         U = check_targets(y, *pi.shape)
         if groups is None and len(self.groups_) == 1:

@@ -15,6 +15,8 @@ simulated plants. ``projection_error`` needs only the observed actions.
 import numpy as np
 from sklearn.utils.validation import check_array, check_consistent_length
 
+from sklearn_nullspace._validation import check_scale
+
 __all__ = [
     "nullspace_error",
     "projection_error",
@@ -27,6 +29,7 @@ __all__ = [
 
 def _as_2d(name, a):
     a = check_array(a, ensure_2d=False, dtype=np.float64, input_name=name)
+    check_scale(a, name)
     if a.ndim == 1:
         a = a[:, None]
     if a.ndim != 2:

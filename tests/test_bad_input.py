@@ -520,3 +520,58 @@ def test_score_rejects_weights_that_weigh_nothing(fitted, toy, name, weights, me
     args = (X, U, g) if name in GROUPED else (X, U)
     with pytest.raises(ValueError, match=message):
         fitted[name].score(*args, sample_weight=weights(len(X)))
+
+
+@pytest.mark.parametrize("name", list(ALL))
+@pytest.mark.parametrize("scale, word", [(1e155, "large"), (1e-300, "larger than")])
+def test_states_beyond_the_computable_range_are_named(toy, name, scale, word):
+    # Squared distances of such states overflow (or underflow): predictions
+    # used to come back NaN, fits to fail with "SVD did not converge".
+    X, U, g = toy
+    with pytest.raises(ValueError, match=f"X has .*{word}"):
+        _fit(name, X * scale, U, g)
+
+
+@pytest.mark.parametrize("name", list(ALL))
+def test_predicting_at_huge_states_is_refused_not_nan(fitted, toy, name):
+    X, U, g = toy
+    est = fitted.get(name) or _fit(name, X, U, g)
+    method = est.transform if name in ("rbf", "linear") else est.predict
+    args = (g,) if name == "nullspace" else ()
+    with pytest.raises(ValueError, match="X has entries as large as 1e"):
+        method(_with(X, 1e155), *args)
+
+
+@pytest.mark.parametrize("name", list(SUPERVISED))
+@pytest.mark.parametrize("value, word", [(1e155, "large"), (1e-300, "larger than")])
+def test_actions_beyond_the_computable_range_are_named(fitted, toy, name, value, word):
+    # Fits: "Found array with 0 sample(s)" or "all targets Y are zero" before;
+    # scores: NaN or -inf.
+    X, U, g = toy
+    args = (g,) if name in GROUPED else ()
+    bad = U * value if value < 1 else _with(U, value)
+    with pytest.raises(ValueError, match=f"y has .*{word}"):
+        _fit(name, X, bad, g)
+    with pytest.raises(ValueError, match=f"y has .*{word}"):
+        fitted[name].score(X, bad, *args)
+
+
+@pytest.mark.parametrize("width", [1e160, 1e-160])
+def test_rbf_widths_beyond_the_computable_range_are_refused(toy, width):
+    with pytest.raises(ValueError, match="width"):
+        RBFFeatures(9, width=width).fit(toy[0])
+
+
+@pytest.mark.parametrize("name", list(SUPERVISED))
+def test_sparse_actions_are_refused_by_name(toy, name):
+    from scipy.sparse import csr_matrix
+
+    X, U, g = toy
+    with pytest.raises(TypeError, match="sparse"):
+        _fit(name, X, csr_matrix(U), g)
+
+
+def test_metrics_refuse_values_whose_squares_overflow():
+    a = np.ones((5, 2))
+    with pytest.raises(ValueError, match="ns_pred has entries as large"):
+        metrics.nullspace_error(a * [[1, 2]], a * 1e155)
