@@ -1,5 +1,7 @@
 """Input checks shared by the estimators; every failure names the problem."""
 
+import numbers
+
 import numpy as np
 from scipy.sparse import issparse
 from sklearn.utils.validation import check_array, check_consistent_length, validate_data
@@ -80,7 +82,32 @@ def check_groups(groups, n_samples, *, name="groups"):
         )
     if groups.dtype.kind == "f" and not np.isfinite(groups).all():
         raise ValueError(f"{name} contains NaN or infinity.")
+    if groups.dtype.kind == "O":
+        _check_object_labels(groups, name)
     return groups
+
+
+def _check_object_labels(groups, name):
+    """Object labels must be present and of one kind (numbers or strings)."""
+    missing = [i for i, g in enumerate(groups) if g is None or g != g]  # NaN != NaN
+    if missing:
+        raise ValueError(
+            f"{name} has {len(missing)} missing label(s) (None or NaN), the first "
+            f"at row {missing[0]}; give every sample its task space."
+        )
+    kinds = {
+        "string"
+        if isinstance(g, str)
+        else "number"
+        if isinstance(g, numbers.Number)
+        else type(g).__name__
+        for g in groups
+    }
+    if len(kinds) > 1:
+        raise TypeError(
+            f"{name} mixes labels of kinds {sorted(kinds)}; use one kind, e.g. all "
+            "strings."
+        )
 
 
 def check_known_groups(groups, known):

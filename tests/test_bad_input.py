@@ -575,3 +575,24 @@ def test_metrics_refuse_values_whose_squares_overflow():
     a = np.ones((5, 2))
     with pytest.raises(ValueError, match="ns_pred has entries as large"):
         metrics.nullspace_error(a * [[1, 2]], a * 1e155)
+
+
+@pytest.mark.parametrize(
+    "other, error, message",
+    [
+        (np.nan, ValueError, "missing label"),
+        (None, ValueError, "missing label"),
+        (1, TypeError, "mixes labels"),
+    ],
+    ids=["nan", "none", "mixed"],
+)
+@pytest.mark.parametrize("name", GROUPED)
+def test_object_labels_must_be_present_and_of_one_kind(
+    toy, name, other, error, message
+):
+    # Used to fail with "'<' not supported between instances of ..." or
+    # "group nan has 0 sample(s)".
+    X, U, _ = toy
+    g = np.array(["a"] * (len(X) // 2) + [other] * (len(X) - len(X) // 2), dtype=object)
+    with pytest.raises(error, match=message):
+        _fit(name, X, U, g)
