@@ -478,8 +478,13 @@ def _check_group_data(label, Xg, Ug, model):
     if not np.any(Ug):
         raise ValueError(
             f"all actions of group {_label(label)!r} are zero: there is no motion to "
-            "learn "
-            "a nullspace component from."
+            "learn a nullspace component from."
+        )
+    if not np.any(Ug != Ug[0]):
+        raise ValueError(
+            f"the actions y of group {_label(label)!r} are all equal (zero "
+            "variance): its training error, normalised by that variance, is "
+            "undefined; check that the group holds the demonstrations you meant."
         )
 
 

@@ -596,3 +596,11 @@ def test_object_labels_must_be_present_and_of_one_kind(
     g = np.array(["a"] * (len(X) // 2) + [other] * (len(X) - len(X) // 2), dtype=object)
     with pytest.raises(error, match=message):
         _fit(name, X, U, g)
+
+
+def test_constant_actions_of_a_group_are_named(toy):
+    # Used to fail with "the reference has zero variance", naming neither.
+    X, U, g = toy
+    U = np.where(g[:, None] == g[0], [0.5, -0.2], U)
+    with pytest.raises(ValueError, match=f"actions y of group {g[0]} are all equal"):
+        _nullspace().fit(X, U, g)
