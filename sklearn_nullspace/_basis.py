@@ -16,6 +16,7 @@ from sklearn.cluster import KMeans
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
     MAX_MAGNITUDE,
     MIN_MAGNITUDE,
@@ -117,6 +118,7 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
         self.normalize = normalize
         self.random_state = random_state
 
+    @single_threaded_method
     def fit(self, X, y=None):
         """Place the centres on ``X`` and choose the width.
 
@@ -168,6 +170,7 @@ class RBFFeatures(TransformerMixin, BaseEstimator):
         mesh = np.meshgrid(*axes, indexing="ij")
         return np.column_stack([m.ravel() for m in mesh]).astype(np.float64)
 
+    @single_threaded_method
     def transform(self, X):
         """Evaluate the basis functions.
 
@@ -236,6 +239,7 @@ class LinearFeatures(TransformerMixin, BaseEstimator):
     array([[1., 2., 1.]])
     """
 
+    @single_threaded_method
     def fit(self, X, y=None):
         """Record the number of input features.
 
@@ -254,6 +258,7 @@ class LinearFeatures(TransformerMixin, BaseEstimator):
         validate_states(self, X, reset=True, dtype=[np.float64, np.float32])
         return self
 
+    @single_threaded_method
     def transform(self, X):
         """Append a column of ones.
 

@@ -13,7 +13,6 @@ refinement's penalty. The search over starts lives in
 """
 
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
 from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
 from sklearn_nullspace._local import place_centers, receptive_weights, with_bias
@@ -22,6 +21,7 @@ from sklearn_nullspace._penalties import (
     anchored_penalty,
     smoothing_penalty,
 )
+from sklearn_nullspace._threads import single_threaded
 
 # Relative E1 below which a start is taken to be in the zero-residual basin.
 _ZERO_RESIDUAL = 1e-10
@@ -32,20 +32,6 @@ _STAGE_TOL = 1e-4
 _MIN_EFFECTIVE_SAMPLES = 2.0
 # Samples lighter than this in a receptive field are left out of its fit.
 _MIN_WEIGHT = 1e-6
-
-_CONTROLLER = []
-
-
-def one_blas_thread():
-    """Context manager limiting BLAS to one thread.
-
-    The controller (which scans the loaded libraries, ~3 ms) is made once
-    per process: a fit runs dozens of short LM runs, and scanning for each
-    took 7 % of a small fit.
-    """
-    if not _CONTROLLER:
-        _CONTROLLER.append(ThreadpoolController())
-    return _CONTROLLER[0].limit(limits=1, user_api="blas")
 
 
 class E1Problem:
@@ -132,12 +118,12 @@ class E1Problem:
 
     def run(self, C0, max_iter, tol, lam0=None, refine=False):
         """One LM run from ``C0``; ``refine=True`` adds the curvature penalty."""
-        # One BLAS thread per run: the matrices are small (d*m <= a few hundred),
-        # where OpenBLAS threads only cost -- 70x slower Cholesky when the cores
-        # are busy -- and parallelism comes from running starts side by side.
-        # It also makes the result independent of n_jobs bit for bit.
+        # One BLAS thread per run (also in joblib's worker processes): the
+        # matrices are small (d*m <= a few hundred), where OpenBLAS threads
+        # only cost -- 70x slower Cholesky when the cores are busy -- and
+        # parallelism comes from running starts side by side.
         penalty = self.refine_penalty if refine else self.penalty
-        with one_blas_thread():
+        with single_threaded():
             return self._run(C0, max_iter, tol, lam0, penalty)
 
     def run_anchored(self, anchor, max_iter, tol):
@@ -151,7 +137,7 @@ class E1Problem:
         direct = self.least_squares(self.U)
         path = anchor_path(anchor)
         C, n_iter, converged = direct, 0, True
-        with one_blas_thread():
+        with single_threaded():
             for stage, mu in enumerate(path):
                 penalty, center = anchored_penalty(self.ridge, mu, direct)
                 # Intermediate stages only need to land in the right basin.

@@ -25,6 +25,7 @@ from sklearn.utils.validation import (
     check_is_fitted,
 )
 
+from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
     validate_states,
     validate_states_targets,
@@ -159,6 +160,7 @@ class LocalLinearRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
     def __init__(self, sigma2=0.25):
         self.sigma2 = sigma2
 
+    @single_threaded_method
     def fit(self, X, y, sample_weight=None):
         """Place the receptive fields and fit every local model.
 
@@ -201,6 +203,7 @@ class LocalLinearRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         self.coefs_ = np.concatenate([slopes, offsets], axis=1).transpose(0, 2, 1)
         return self
 
+    @single_threaded_method
     def predict(self, X):
         """Predict the mixture of the local models at ``X``.
 

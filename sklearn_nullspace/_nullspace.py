@@ -33,6 +33,7 @@ from sklearn_nullspace._local import LocalLinearMixture
 from sklearn_nullspace._penalties import curvature_gram
 from sklearn_nullspace._search import run_anchored, search
 from sklearn_nullspace._starts import WideTargets, initial_targets, perturbed_starts
+from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
     check_groups,
     check_known_groups,
@@ -231,6 +232,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.random_state = random_state
         self.verbose = verbose
 
+    @single_threaded_method
     def fit(self, X, y, groups=None, sample_weight=None):
         """Fit one nullspace-component model per group.
 
@@ -365,6 +367,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 stacklevel=3,
             )
 
+    @single_threaded_method
     def predict(self, X, groups=None):
         """Predict the nullspace component of each row under its group's constraint.
 
@@ -392,6 +395,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             out[mask] = pred
         return out[:, 0] if self._y_1d else out
 
+    @single_threaded_method
     def score(self, X, y, groups=None, sample_weight=None):
         """One minus the normalised projection error E1; needs no ground truth.
 

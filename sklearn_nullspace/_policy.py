@@ -50,6 +50,7 @@ from sklearn_nullspace._local import (
     receptive_weights,
     with_bias,
 )
+from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
     check_targets,
     validate_states,
@@ -282,6 +283,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         self.weighting = weighting
         self.random_state = random_state
 
+    @single_threaded_method
     def fit(self, X, y, sample_weight=None):
         """Fit the policy to nullspace-component samples.
 
@@ -369,6 +371,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
                 path.append(est)
             return path
 
+    @single_threaded_method
     def predict(self, X):
         """Predict the (unconstrained) policy ``pi(x)``.
 
@@ -391,6 +394,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             out = mixture.predict(X)
         return out[:, 0] if self._y_1d else out
 
+    @single_threaded_method
     def score(self, X, y, sample_weight=None):
         """One minus the normalised inconsistency; needs no ground truth.
 

@@ -11,6 +11,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
 from sklearn_nullspace._policy import ConstraintConsistentPolicy
+from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
     check_groups,
     check_scale,
@@ -128,6 +129,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             else NullspaceComponentRegressor()
         )
 
+    @single_threaded_method
     def fit(self, X, y, groups=None, sample_weight=None):
         """Fit step 1 per group, then step 2 on all step-1 predictions.
 
@@ -196,6 +198,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         seeds = rng.randint(np.iinfo(np.int32).max, size=self.n_nullspace_fits - 1)
         return [first] + [clone(first).set_params(random_state=int(s)) for s in seeds]
 
+    @single_threaded_method
     def predict(self, X):
         """Predict the learnt policy ``pi(x)`` (unconstrained).
 
@@ -212,6 +215,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         X = validate_states(self, X)
         return self.policy_.predict(X)
 
+    @single_threaded_method
     def predict_nullspace(self, X, groups=None):
         """Predict the nullspace component under each row's (seen) task space.
 
@@ -230,6 +234,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         X = validate_states(self, X)
         return self.nullspace_.predict(X, groups=groups)
 
+    @single_threaded_method
     def decompose(self, X, Y, groups=None):
         """Split observed actions into task-space and nullspace parts.
 
@@ -253,6 +258,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Y = check_targets(Y, len(ns), ns.reshape(len(ns), -1).shape[1], name="Y")
         return Y.reshape(ns.shape) - ns, ns
 
+    @single_threaded_method
     def score(self, X, y, groups=None, sample_weight=None):
         """Consistency of the policy with held-out actions; needs no ground truth.
 
