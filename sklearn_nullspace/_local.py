@@ -22,6 +22,7 @@ from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import (
     _check_sample_weight,
+    _num_samples,
     check_is_fitted,
 )
 
@@ -220,3 +221,29 @@ class LocalLinearRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         X = np.asarray(validate_states(self, X), dtype=np.float64)
         out = LocalLinearMixture(self.centers_, self.sigma2, self.coefs_).predict(X)
         return out[:, 0] if self._y_1d else out
+
+    @single_threaded_method
+    def score(self, X, y, sample_weight=None):
+        """Coefficient of determination R^2 of the predictions.
+
+        As :meth:`sklearn.base.RegressorMixin.score`, but it needs two or more
+        samples (R^2 of one sample is undefined).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        y : array-like of shape (n_samples, n_outputs) or (n_samples,)
+            True targets.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Sample weights.
+
+        Returns
+        -------
+        score : float
+        """
+        if _num_samples(X) < 2:
+            raise ValueError(
+                "score needs two or more samples: R^2 of one is undefined."
+            )
+        return super().score(X, y, sample_weight=sample_weight)

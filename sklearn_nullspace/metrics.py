@@ -92,13 +92,14 @@ def total_variance(Y, *, sample_weight=None):
     return float(np.average(((Y - mean) ** 2).sum(axis=1), weights=w))
 
 
-def _normalised(sq_err, reference, sample_weight):
+def _normalised(sq_err, reference, sample_weight, name):
     w = _weights(sample_weight, len(sq_err))
     mse = float(np.average(sq_err, weights=w))
     total = total_variance(reference, sample_weight=w)
     if total <= 0:
         raise ValueError(
-            "the reference has zero variance, so the normalised error is undefined."
+            f"{name} has zero variance (all its rows are equal), so the error "
+            "normalised by that variance is undefined."
         )
     return mse / total
 
@@ -122,7 +123,9 @@ def nullspace_error(ns_true, ns_pred, *, sample_weight=None):
     error : float
     """
     ns_true, ns_pred = _pair("ns_true", ns_true, "ns_pred", ns_pred)
-    return _normalised(((ns_true - ns_pred) ** 2).sum(axis=1), ns_true, sample_weight)
+    return _normalised(
+        ((ns_true - ns_pred) ** 2).sum(axis=1), ns_true, sample_weight, "ns_true"
+    )
 
 
 def projection_error(u, ns_pred, *, sample_weight=None):
@@ -146,7 +149,7 @@ def projection_error(u, ns_pred, *, sample_weight=None):
     error : float
     """
     u, v = _pair("u", u, "ns_pred", ns_pred)
-    return _normalised(((_project(u, v) - v) ** 2).sum(axis=1), u, sample_weight)
+    return _normalised(((_project(u, v) - v) ** 2).sum(axis=1), u, sample_weight, "u")
 
 
 def inconsistency_error(y, pi_pred, *, sample_weight=None):
@@ -171,7 +174,7 @@ def inconsistency_error(y, pi_pred, *, sample_weight=None):
     error : float
     """
     y, pi = _pair("y", y, "pi_pred", pi_pred)
-    return _normalised(((y - _project(pi, y)) ** 2).sum(axis=1), y, sample_weight)
+    return _normalised(((y - _project(pi, y)) ** 2).sum(axis=1), y, sample_weight, "y")
 
 
 def unconstrained_policy_error(pi_true, pi_pred, *, sample_weight=None):
@@ -193,7 +196,9 @@ def unconstrained_policy_error(pi_true, pi_pred, *, sample_weight=None):
     error : float
     """
     pi_true, pi_pred = _pair("pi_true", pi_true, "pi_pred", pi_pred)
-    return _normalised(((pi_true - pi_pred) ** 2).sum(axis=1), pi_true, sample_weight)
+    return _normalised(
+        ((pi_true - pi_pred) ** 2).sum(axis=1), pi_true, sample_weight, "pi_true"
+    )
 
 
 def constrained_policy_error(pi_true, pi_pred, N, *, sample_weight=None):
@@ -228,4 +233,4 @@ def constrained_policy_error(pi_true, pi_pred, N, *, sample_weight=None):
             f"{N.shape}."
         )
     diff = np.einsum("nij,nj->ni", N, pi_true - pi_pred)
-    return _normalised((diff**2).sum(axis=1), pi_true, sample_weight)
+    return _normalised((diff**2).sum(axis=1), pi_true, sample_weight, "pi_true")
