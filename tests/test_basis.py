@@ -48,3 +48,19 @@ def test_linear_features():
     np.testing.assert_array_equal(
         LinearFeatures().fit_transform([[1.0, 2.0]]), [[1.0, 2.0, 1.0]]
     )
+
+
+def test_feature_names_out():
+    import pandas as pd
+
+    X = pd.DataFrame(
+        np.random.default_rng(0).uniform(size=(20, 2)), columns=["q1", "q2"]
+    )
+    rbf = RBFFeatures(4, random_state=0).fit(X)
+    assert list(rbf.get_feature_names_out()) == ["rbf0", "rbf1", "rbf2", "rbf3"]
+    assert list(LinearFeatures().fit(X).get_feature_names_out()) == ["q1", "q2", "1"]
+    assert list(LinearFeatures().fit(X.to_numpy()).get_feature_names_out()) == [
+        "x0",
+        "x1",
+        "1",
+    ]

@@ -161,3 +161,15 @@ def test_demo_runs_on_the_toy_plant():
     assert {r["method"] for r in rows} == {"two-step (ours)", "direct (eq. 4)"}
     two_step, direct = rows
     assert two_step["nCPE"] < 1e-3 * direct["nCPE"]
+
+
+def test_demo_prints_a_table_of_both_methods(monkeypatch):
+    import io
+
+    toy_only = cli._demo_problems(0)[:1]  # the planar arm takes longer
+    monkeypatch.setattr(cli, "_demo_problems", lambda seed: toy_only)
+    out = io.StringIO()
+    cli.demo(seed=0, out=out)
+    rows = [line for line in out.getvalue().splitlines() if line.startswith("| toy")]
+    assert len(rows) == 2 and "two-step (ours)" in rows[0] and "direct" in rows[1]
+    assert all(len(row.split("|")) == 8 for row in rows)
