@@ -604,3 +604,11 @@ def test_constant_actions_of_a_group_are_named(toy):
     U = np.where(g[:, None] == g[0], [0.5, -0.2], U)
     with pytest.raises(ValueError, match=f"actions y of group {g[0]} are all equal"):
         _nullspace().fit(X, U, g)
+
+
+def test_one_huge_state_cell_is_named_for_local_linear_step1(toy):
+    # Used to surface as "Input ns_pred contains NaN", an internal name.
+    X, U, g = toy
+    est = NullspaceComponentRegressor(model="local_linear", sigma2=1.0, max_iter=10)
+    with pytest.raises(ValueError, match="X has entries as large as 1e"):
+        est.fit(_with(X, 1e300), U, g)
