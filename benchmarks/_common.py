@@ -4,9 +4,8 @@ Every file a benchmark writes into ``benchmarks/results/`` records the commit
 of the checkout it ran from: markdown as a line ``Commit: `<stamp>`.`` right
 after the title (:func:`commit_line`), CSV as a ``commit`` column, PNG as a
 ``Source`` metadata entry (:func:`png_metadata`). The stamp is
-``git describe --always --dirty --abbrev=12`` run in the repository that holds
-the scripts (a ``-dirty`` suffix means tracked files had uncommitted changes),
-or ``"unknown"`` outside a git checkout.
+the commit of the repository that holds the scripts, with ``-dirty`` when
+tracked files other than results had uncommitted changes (:func:`source_stamp`).
 
 The scripts run as ``python benchmarks/<script>.py``, which puts
 ``benchmarks/`` on ``sys.path``, so they import this module as ``_common``.
@@ -19,7 +18,11 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def source_stamp(repo=REPO):
-    """``git describe --always --dirty --abbrev=12`` of ``repo``, or ``"unknown"``.
+    """The checkout's commit, ``-dirty`` if code has uncommitted changes.
+
+    Files under ``benchmarks/results`` and ``paper/results`` do not count:
+    they are what the runs write, so a run after another would otherwise
+    stamp its files dirty.
 
     Parameters
     ----------
@@ -29,20 +32,34 @@ def source_stamp(repo=REPO):
     Returns
     -------
     stamp : str
-        For example ``"f5bb8d0436f6"`` or ``"f5bb8d0436f6-dirty"``.
+        For example ``"f5bb8d0436f6"`` or ``"f5bb8d0436f6-dirty"``, or
+        ``"unknown"`` outside a git checkout.
     """
-    try:
-        out = subprocess.run(
-            ["git", "describe", "--always", "--dirty", "--abbrev=12"],
+
+    def git(*args):
+        return subprocess.run(
+            ["git", *args],
             cwd=repo,
             capture_output=True,
             text=True,
             check=True,
             timeout=60,
+        ).stdout.strip()
+
+    try:
+        commit = git("rev-parse", "--short=12", "HEAD")
+        changed = git(
+            "status",
+            "--porcelain",
+            "--untracked-files=no",
+            "--",
+            ":/",
+            ":(exclude,top)benchmarks/results",
+            ":(exclude,top)paper/results",
         )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    return out.stdout.strip() or "unknown"
+    return f"{commit}-dirty" if changed else commit
 
 
 def commit_line(stamp):

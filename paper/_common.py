@@ -29,22 +29,33 @@ def shown_path(path):
 
 @cache
 def commit_stamp():
-    """The repository's commit, ``-dirty`` if it has uncommitted changes.
+    """The repository's commit, ``-dirty`` if code has uncommitted changes.
 
-    ``"unknown"`` outside a git checkout.
+    Files under ``paper/results`` and ``benchmarks/results`` do not count:
+    they are what the runs write, so a run after another would otherwise
+    stamp its files dirty. ``"unknown"`` outside a git checkout.
     """
     here = os.path.dirname(os.path.abspath(__file__))
+
+    def git(*args):
+        return subprocess.run(
+            ["git", *args], cwd=here, capture_output=True, text=True, check=True
+        ).stdout.strip()
+
     try:
-        out = subprocess.run(
-            ["git", "describe", "--always", "--dirty", "--abbrev=12"],
-            cwd=here,
-            capture_output=True,
-            text=True,
-            check=True,
+        commit = git("rev-parse", "--short=12", "HEAD")
+        changed = git(
+            "status",
+            "--porcelain",
+            "--untracked-files=no",
+            "--",
+            ":/",
+            ":(exclude,top)paper/results",
+            ":(exclude,top)benchmarks/results",
         )
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-    return out.stdout.strip() or "unknown"
+    return f"{commit}-dirty" if changed else commit
 
 
 def trial_seeds(master_seed, n, stream=0):
