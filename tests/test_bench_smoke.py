@@ -202,3 +202,18 @@ def test_compare_toolbox_smoke(tmp_path):
     text = md.read_text()
     assert "toolbox (Octave)" in text and "ddof" in text
     _assert_stamped(before, compare, text, [csv])
+
+
+def test_bench_threads_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_threads.py")
+    before = bench.source_stamp()
+    determinism, costs = bench.main(
+        ["--quick", "--repeats", "1", "--out", str(tmp_path)]
+    )
+    # Every backend x n_jobs x BLAS setting gives the reference's bits.
+    assert len(determinism) >= 18
+    assert all(diff == 0.0 for *_, diff in determinism)
+    assert len(costs) == 3 and all(p > 0 and f > 0 for _, p, f in costs)
+    text = (tmp_path / "threads.md").read_text()
+    _assert_stamped(before, bench, text)
+    assert "## Cost of one thread" in text
