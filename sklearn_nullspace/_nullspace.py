@@ -271,8 +271,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             targets = [Ug] if self.anchor > 0 else initial_targets(Xg, Ug, self.init)
             wide = WideTargets(Xg, Ug) if self.init in ("auto", "differences") else None
             if self.model == "parametric":
-                locals_[label], problem = self._parametric_problem(
-                    label, Xg, Ug, wg, basis_seed
+                smoothing = 0.0 if self.anchor > 0 else self.smoothing
+                locals_[label], problem = _parametric_problem(
+                    self.basis, label, Xg, Ug, wg, basis_seed, self.alpha, smoothing
                 )
                 escape = wide and wide.rows(slice(None))
                 problems.append((problem, targets, escape, (label, 0)))
@@ -309,31 +310,6 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             results = search(subs, starts, [p[2] for p in problems], **fit_kw)
         self._store(X, U, groups, w, problems, results, locals_)
         return self
-
-    def _parametric_problem(self, label, Xg, Ug, wg, basis_seed):
-        """The fitted basis of one group and its E1 problem."""
-        basis = clone(self.basis) if self.basis is not None else RBFFeatures()
-        _seed_basis(basis, basis_seed)
-        features = basis.fit_transform(Xg)
-        if features.shape[0] < features.shape[1]:
-            raise ValueError(
-                f"group {_label(label)!r} has {len(Xg)} sample(s), fewer than the "
-                f"{features.shape[1]} basis functions of its model."
-            )
-
-        def curvature(ortho, transform=basis.transform, Xg=Xg):
-            return curvature_gram(transform, Xg, ortho)
-
-        # Anchored fits never refine: skip the curvature penalty (its Gram
-        # takes finite differences of every feature at every state). A
-        # transformer may hand back its input (an identity map): then the
-        # features are not ours to overwrite.
-        smoothing = 0.0 if self.anchor > 0 else self.smoothing
-        owned = not np.may_share_memory(features, Xg)
-        problem = E1Problem(
-            features, Ug, wg, self.alpha, _RCOND, smoothing, curvature, owned
-        )
-        return basis, problem
 
     def _store(self, X, U, groups, w, problems, results, locals_):
         n_groups = len(self.groups_)
@@ -428,6 +404,33 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         tags = super().__sklearn_tags__()
         tags.regressor_tags.poor_score = True  # score() is 1 - E1, not R^2
         return tags
+
+
+def _parametric_problem(template, label, Xg, Ug, wg, basis_seed, alpha, smoothing):
+    """The fitted basis of one group and its E1 problem.
+
+    ``template`` is the estimator's ``basis`` (None: 36 k-means RBFs),
+    cloned and seeded; ``smoothing`` is 0 for anchored fits, which never
+    refine (the curvature Gram takes finite differences of every feature at
+    every state).
+    """
+    basis = clone(template) if template is not None else RBFFeatures()
+    _seed_basis(basis, basis_seed)
+    features = basis.fit_transform(Xg)
+    if features.shape[0] < features.shape[1]:
+        raise ValueError(
+            f"group {_label(label)!r} has {len(Xg)} sample(s), fewer than the "
+            f"{features.shape[1]} basis functions of its model."
+        )
+
+    def curvature(ortho, transform=basis.transform, Xg=Xg):
+        return curvature_gram(transform, Xg, ortho)
+
+    # A transformer may hand back its input (an identity map): then the
+    # features are not ours to overwrite.
+    owned = not np.may_share_memory(features, Xg)
+    problem = E1Problem(features, Ug, wg, alpha, _RCOND, smoothing, curvature, owned)
+    return basis, problem
 
 
 def _predict_groups(groups, fitted, n_samples):
