@@ -1,6 +1,6 @@
 """Simulated plants and data generators of the paper's experiments.
 
-Three plants, each with vectorised kinematics (every function broadcasts over
+Four plants, each with vectorised kinematics (every function broadcasts over
 leading axes of ``q`` of shape (..., n_joints)) and a generator returning a
 :class:`~sklearn.utils.Bunch` with the observations and the ground truth:
 
@@ -9,7 +9,11 @@ leading axes of ``q`` of shape (..., n_joints)) and a generator returning a
 - :class:`PlanarArm` and :func:`make_planar_arm`: a planar three-link arm
   with task spaces such as ``"xy"``, ``"x_theta"``, ``"y_theta"`` (IV-B);
 - :class:`KukaLWR` and :func:`make_kuka_lwr`: the 7-DOF KUKA LWR-III with
-  task spaces such as ``"xyz"``, ``"xy_thetax"`` (IV-C).
+  task spaces such as ``"xyz"``, ``"xy_thetax"`` (IV-C);
+- :class:`DrawingSurface` and :func:`make_surface_drawing`: a fingertip
+  drawing circles on a tilted plane or a sphere, as a motion tracker sees
+  it (noisy positions, glitches), constrained by the surface normal
+  (after Lin, Howard & Vijayakumar, ICRA 2015).
 
 Notation: ``q`` (``x`` for the toy) the state, of shape (n_samples, d); ``u``
 (``dq``) the action; ``r`` the task-space coordinates and ``A = J`` the
@@ -30,7 +34,12 @@ References
    policies", IEEE/RSJ IROS 2010.
 """
 
-from ._kuka_lwr import LWR_DEFAULT_POSTURE, KukaLWR, make_kuka_lwr
+from ._kuka_lwr import (
+    LWR_DEFAULT_POSTURE,
+    KukaLWR,
+    make_kuka_lwr,
+    random_task_frames,
+)
 from ._planar_arm import PlanarArm, make_planar_arm
 from ._policies import (
     JointLimitAvoidancePolicy,
@@ -38,10 +47,13 @@ from ._policies import (
     LinearAttractorPolicy,
     SinusoidalPolicy,
 )
+from ._surface import CircleDrawingPolicy, DrawingSurface, make_surface_drawing
 from ._toy import ToySystem, make_toy
 
 __all__ = [
     "LWR_DEFAULT_POSTURE",
+    "CircleDrawingPolicy",
+    "DrawingSurface",
     "JointLimitAvoidancePolicy",
     "KukaLWR",
     "LimitCyclePolicy",
@@ -51,5 +63,7 @@ __all__ = [
     "ToySystem",
     "make_kuka_lwr",
     "make_planar_arm",
+    "make_surface_drawing",
     "make_toy",
+    "random_task_frames",
 ]

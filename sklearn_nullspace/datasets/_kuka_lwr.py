@@ -33,8 +33,30 @@ Task spaces are named by the controlled coordinates: the position letters,
 then ``_theta`` and the rotation axes, e.g. ``"xyz"``, ``"xy_thetax"``,
 ``"xz_thetax"``, ``"yz_thetax"`` (the paper's four), ``"thetax"`` or
 ``"xyz_thetaxyz"`` (the full pose).
+
+Task frames. By default every task space reads its coordinates in the base
+frame, so its constraint matrix is a selection of the Jacobian's rows,
+``A = J[rows]``. A task space may instead be expressed in a *task frame*
+rotated against the base (a tilted table, a tool frame), given by the
+rotation ``R`` whose columns are the task frame's axes in base coordinates
+(``task_frames`` of :class:`KukaLWR` and :func:`make_kuka_lwr`). Its
+coordinates and constraint rows are then::
+
+    r = S [R^T p ; R^T theta],     A = S blkdiag(R^T, R^T) J,
+
+with ``S`` selecting the named coordinates (``"x"`` is now the task frame's
+x axis). ``R^T theta`` is the rotation vector of the flange rotation
+relative to the reference, both seen from the task frame
+(``log((R^T R_flange) (R^T R_ref)^T)``), and along movements it integrates
+``R^T omega``, the angular velocity about the task frame's axes: the rate is
+again exactly the constraint row. ``A`` is then ``Lambda J`` with
+``Lambda = S blkdiag(R^T, R^T)``, a mixture of the base-frame rows rather
+than a selection of them. :meth:`KukaLWR.forward_kinematics` and
+:meth:`KukaLWR.jacobian` stay base-frame quantities; the frames change only
+the task-space views (``task_position``, ``task_jacobian``).
 """
 
+from collections.abc import Mapping
 from itertools import combinations
 
 import numpy as np
@@ -87,6 +109,121 @@ def _lwr_task_rows():
     return rows
 
 
+#: Largest ``|R^T R - I|`` entry accepted for a task-frame rotation matrix
+#: (matrices typed or read from text with six or more decimals pass).
+_ROTATION_ATOL = 1e-6
+
+
+def _check_rotation(value, name):
+    """A rotation vector (3,) or matrix (3, 3) as a validated 3x3 matrix.
+
+    A matrix is returned as given (after the checks), so a matrix and the
+    rotation vector it was made from with ``Rotation.from_rotvec`` give
+    identical task frames.
+    """
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{name} must be a rotation vector of shape (3,) or a rotation "
+            f"matrix of shape (3, 3), got {value!r}."
+        ) from exc
+    if array.shape not in ((3,), (3, 3)):
+        raise ValueError(
+            f"{name} must be a rotation vector of shape (3,) or a rotation "
+            f"matrix of shape (3, 3), got shape {array.shape}."
+        )
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite, got {value!r}.")
+    if array.shape == (3,):
+        return Rotation.from_rotvec(array).as_matrix()
+    error = np.abs(array.T @ array - np.eye(3)).max()
+    if error > _ROTATION_ATOL:
+        raise ValueError(
+            f"{name} is not a rotation matrix: its columns are not orthonormal "
+            f"(max |R^T R - I| = {error:.3g} > {_ROTATION_ATOL})."
+        )
+    if np.linalg.det(array) < 0:
+        raise ValueError(
+            f"{name} is not a rotation matrix: its determinant is -1 (a "
+            "reflection); a rotation has determinant +1."
+        )
+    return array.copy()
+
+
+def _check_task_frames(task_frames, task_spaces):
+    """None, one 3x3 matrix for all task spaces, or a dict name -> matrix."""
+    if task_frames is None:
+        return None
+    if isinstance(task_frames, Mapping):
+        frames = {}
+        for space, rotation in task_frames.items():
+            if not isinstance(space, str) or space not in task_spaces:
+                raise ValueError(
+                    f"task_frames has the key {space!r}, which is not a task "
+                    "space; valid task spaces are: "
+                    + ", ".join(repr(v) for v in task_spaces)
+                    + "."
+                )
+            frames[space] = _check_rotation(rotation, f"task_frames[{space!r}]")
+        return frames
+    return _check_rotation(task_frames, "task_frames")
+
+
+def _frames_as_lists(task_frames):
+    """``task_frames`` (checked) with nested lists instead of arrays."""
+    if task_frames is None:
+        return None
+    if isinstance(task_frames, dict):
+        return {space: R.tolist() for space, R in task_frames.items()}
+    return task_frames.tolist()
+
+
+def random_task_frames(task_spaces, max_angle, random_state=None):
+    """Draw a random task frame for each task space of the LWR.
+
+    Each frame is a rotation about an axis drawn uniformly on the unit
+    sphere by an angle drawn from ``U[0, max_angle]``, for benches of
+    constraint learners on task spaces tilted against the base frame.
+
+    Parameters
+    ----------
+    task_spaces : str or sequence of str
+        Task spaces of :class:`KukaLWR`, e.g. ``["xyz", "xy_thetax"]``.
+    max_angle : float
+        Largest rotation angle, rad, in ``[0, pi]``.
+    random_state : int, RandomState instance or None, default=None
+        Seeds the draws, taken per task space in order (the axis, then the
+        angle) from one ``np.random.RandomState``. Pass an int for
+        reproducible output.
+
+    Returns
+    -------
+    task_frames : dict of str to ndarray of shape (3,)
+        Rotation vectors ``angle * axis``, for ``task_frames`` of
+        :class:`KukaLWR` or :func:`make_kuka_lwr`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_nullspace.datasets import random_task_frames
+    >>> frames = random_task_frames(["xyz", "xy_thetax"], np.pi / 3, 0)
+    >>> sorted(frames), bool(np.linalg.norm(frames["xyz"]) <= np.pi / 3)
+    (['xy_thetax', 'xyz'], True)
+    """
+    rng = check_random_state(random_state)
+    task_spaces = _check_task_spaces(task_spaces, KukaLWR())
+    max_angle = _check_scalar(max_angle, "max_angle", low=0.0)
+    if max_angle > np.pi:
+        raise ValueError(f"max_angle must be <= pi, got {max_angle!r}.")
+    frames = {}
+    for space in task_spaces:
+        axis = rng.standard_normal(3)
+        axis /= np.linalg.norm(axis)
+        frames[space] = rng.uniform(0.0, max_angle) * axis
+    return frames
+
+
 class KukaLWR(_Plant):
     """Kinematics of the 7-DOF KUKA lightweight arm (LWR-III).
 
@@ -95,6 +232,13 @@ class KukaLWR(_Plant):
     reference_posture : array-like of shape (7,), default=None
         Posture whose flange rotation is the zero of the orientation
         coordinates ``theta``; None means :data:`LWR_DEFAULT_POSTURE`.
+    task_frames : array-like or dict, default=None
+        Frames in which the task spaces read their coordinates (see the
+        module notes): None (every task space in the base frame), one
+        rotation for all task spaces, or a dict from task-space name to a
+        rotation (the others in the base frame). A rotation is a rotation
+        vector of shape (3,) (rad) or a rotation matrix of shape (3, 3)
+        whose columns are the task frame's axes in base coordinates.
 
     Attributes
     ----------
@@ -106,8 +250,12 @@ class KukaLWR(_Plant):
     d, alpha : ndarray of shape (7,)
         The DH offsets (m) and twists (rad).
     reference_posture : ndarray of shape (7,)
+    task_frames : None, ndarray of shape (3, 3) or dict of str to ndarray
+        The frames as rotation matrices; :meth:`task_frame` gives the frame
+        of one task space.
     coordinate_names : list of str
-        ``["x", "y", "z", "theta_x", "theta_y", "theta_z"]``.
+        ``["x", "y", "z", "theta_x", "theta_y", "theta_z"]``, in the task
+        frame of each task space.
     rate_rows : tuple of int
         ``(3, 4, 5)``: the orientation coordinates, integrated from the
         angular velocity along movements (see the module notes).
@@ -124,6 +272,16 @@ class KukaLWR(_Plant):
     array([0.   , 0.   , 1.178])
     >>> lwr.task_jacobian(np.zeros((5, 7)), "xy_thetax").shape
     (5, 3, 7)
+
+    A task frame turned by 90 degrees about the base z axis (its x axis is
+    the base y axis, its y axis the base -x axis):
+
+    >>> tilted = KukaLWR(task_frames={"xyz": [0.0, 0.0, np.pi / 2]})
+    >>> q = np.array([0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    >>> tilted.forward_kinematics(q)[:3].round(3)  # base frame
+    array([-0.365, -0.2  ,  1.072])
+    >>> tilted.task_position(q, "xyz").round(3)  # task frame
+    array([-0.2  ,  0.365,  1.072])
     """
 
     n_joints = 7
@@ -132,7 +290,7 @@ class KukaLWR(_Plant):
     rate_rows = (3, 4, 5)
     _task_rows = _lwr_task_rows()
 
-    def __init__(self, reference_posture=None):
+    def __init__(self, reference_posture=None, task_frames=None):
         self.d = LWR_D.copy()
         self.alpha = LWR_ALPHA.copy()
         if reference_posture is None:
@@ -140,7 +298,59 @@ class KukaLWR(_Plant):
         self.reference_posture = _check_vector(
             reference_posture, "reference_posture", 7
         )
+        self.task_frames = _check_task_frames(task_frames, self.task_spaces)
         self._R_ref = self.end_effector_pose(self.reference_posture)[:3, :3]
+
+    def task_frame(self, task_space):
+        """Rotation ``R`` of the task frame of ``task_space``, of shape (3, 3).
+
+        Its columns are the task frame's axes in base coordinates; the
+        identity for a task space in the base frame.
+        """
+        self.task_rows(task_space)
+        R = self._tilt(task_space)
+        return np.eye(3) if R is None else R.copy()
+
+    def _tilt(self, task_space):
+        """The frame of ``task_space``, or None for the base frame.
+
+        An exact identity counts as the base frame, so that it reproduces
+        the base-frame arithmetic (and data) bit for bit.
+        """
+        frames = self.task_frames
+        R = frames.get(task_space) if isinstance(frames, dict) else frames
+        if R is None or np.array_equal(R, np.eye(3)):
+            return None
+        return R
+
+    def task_position(self, q, task_space):
+        """Task-space coordinates ``r`` of ``task_space``, of shape (..., k).
+
+        ``S [R^T p ; R^T theta]``: the flange position and orientation
+        coordinates of :meth:`forward_kinematics` in the task frame ``R``
+        (:meth:`task_frame`), restricted to the task space's coordinates.
+        """
+        rows = self.task_rows(task_space)
+        R = self._tilt(task_space)
+        r = self.forward_kinematics(q)
+        if R is not None:
+            # row vectors: (R^T p)^T = p^T R
+            r = np.concatenate([r[..., :3] @ R, r[..., 3:] @ R], axis=-1)
+        return r[..., rows]
+
+    def task_jacobian(self, q, task_space):
+        """Constraint matrix ``A`` of ``task_space``, of shape (..., k, 7).
+
+        ``S blkdiag(R^T, R^T) J``: the rows of the base-frame
+        :meth:`jacobian` rotated into the task frame ``R``, restricted to
+        the task space's coordinates.
+        """
+        rows = self.task_rows(task_space)
+        R = self._tilt(task_space)
+        J = self.jacobian(q)
+        if R is not None:
+            J = np.concatenate([R.T @ J[..., :3, :], R.T @ J[..., 3:, :]], axis=-2)
+        return J[..., rows, :]
 
     def link_frames(self, q):
         """Homogeneous transforms of frames 0 (base) to 7 (flange).
@@ -189,7 +399,11 @@ class KukaLWR(_Plant):
         return Rotation.from_matrix(flat).as_rotvec().reshape(R.shape[:-2] + (3,))
 
     def forward_kinematics(self, q):
-        """Task coordinates ``(x, y, z, theta_x, theta_y, theta_z)``, (..., 6)."""
+        """Flange coordinates ``(x, y, z, theta_x, theta_y, theta_z)``, (..., 6).
+
+        In the base frame, whatever the task frames (:meth:`task_position`
+        gives a task space's coordinates in its frame).
+        """
         pose = self.end_effector_pose(q)
         return np.concatenate(
             [pose[..., :3, 3], self.orientation(pose[..., :3, :3])], axis=-1
@@ -200,7 +414,8 @@ class KukaLWR(_Plant):
 
         Column ``i`` is ``(z_i x (p - o_i), z_i)`` with ``z_i``, ``o_i`` the
         axis and origin of frame ``i`` (joint ``i + 1`` turns about ``z_i``)
-        and ``p`` the flange position.
+        and ``p`` the flange position. In the base frame, whatever the task
+        frames (:meth:`task_jacobian` gives a task space's rows in its frame).
         """
         frames = self.link_frames(q)
         z = frames[..., :7, :3, 2]
@@ -210,7 +425,29 @@ class KukaLWR(_Plant):
         return np.concatenate([linear, z], axis=-1).swapaxes(-1, -2)
 
     def __repr__(self):
-        return f"KukaLWR(reference_posture={self.reference_posture.tolist()!r})"
+        args = f"reference_posture={self.reference_posture.tolist()!r}"
+        if self.task_frames is not None:
+            args += f", task_frames={_frames_as_lists(self.task_frames)!r}"
+        return f"KukaLWR({args})"
+
+
+def _describe_frames(lwr, task_spaces):
+    """One DESCR line on the task frames of ``task_spaces``."""
+    tilted = [space for space in task_spaces if lwr._tilt(space) is not None]
+    if not tilted:
+        return "Task frames: the base frame (A = J[rows])."
+    parts = []
+    for space in task_spaces:
+        if space not in tilted:
+            parts.append(f"{space} base frame")
+            continue
+        rotvec = Rotation.from_matrix(lwr.task_frame(space)).as_rotvec()
+        angle = np.rad2deg(np.linalg.norm(rotvec))
+        parts.append(f"{space} {np.round(rotvec, 4).tolist()} ({angle:.1f} deg)")
+    return (
+        "Task frames R (rotation vectors, rad; r = S [R^T p; R^T theta], "
+        "A = S blkdiag(R^T, R^T) J): " + "; ".join(parts) + "."
+    )
 
 
 @_fill_doc
@@ -228,6 +465,7 @@ def make_kuka_lwr(
     z_range=(0.0, 0.5),
     orientation_range=(0.0, np.pi / 3),
     gain_range=(0.0, 0.04),
+    task_frames=None,
     dt=1.0,
     noise=0.0,
     random_state=None,
@@ -252,6 +490,14 @@ def make_kuka_lwr(
     orientation coordinate starts at ``theta(start posture)`` and then
     integrates the angular velocity about its base axis (see
     :class:`KukaLWR`). Only the task space's own coordinates are used.
+
+    With ``task_frames``, a task space with a frame ``R`` reads its
+    coordinates in that frame, ``r = S [R^T p ; R^T theta]`` with
+    ``A = S blkdiag(R^T, R^T) J`` (see :class:`KukaLWR`): its position
+    target is a base-frame point ``p*`` drawn from the same ranges and
+    expressed in the task frame, ``R^T p*``, of which the task space's
+    coordinates are kept; its orientation targets are drawn as above
+    (``theta(posture) = 0`` in every frame).
 
     Parameters
     ----------
@@ -279,6 +525,14 @@ default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
         Interval of the orientation targets relative to ``theta(posture)``, rad.
     gain_range : (float, float), default=(0.0, 0.04)
         Interval of the per-trajectory task gain ``beta_ts``, per step.
+    task_frames : array-like or dict, default=None
+        Task frames, passed to :class:`KukaLWR`: None (the base frame for
+        every task space, the paper's data), one rotation for all task
+        spaces, or a dict from task-space name to a rotation, each a
+        rotation vector of shape (3,) or a rotation matrix of shape (3, 3)
+        (columns: the task frame's axes in base coordinates). See also
+        :func:`random_task_frames`. ``params`` records them as rotation
+        matrices (nested lists).
     dt : float, default=1.0
         Time step (the paper's unit steps: gains are per step).
     %(noise)s
@@ -311,7 +565,11 @@ default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
     same size; the orientation coordinate (a rotation vector relative to the
     default posture's flange rotation); unit time steps. The random draws
     are, in order, per task space: start postures, then targets, then gains,
-    then the noise.
+    then the noise. The targets are drawn per coordinate of the task space;
+    in a task space with a task frame (other than the identity, which gives
+    the base-frame data bit for bit) and position coordinates, all three
+    base coordinates ``x*, y*, z*`` are drawn first, then its orientation
+    coordinates.
 
     References
     ----------
@@ -331,7 +589,7 @@ default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
     if posture is None:
         posture = LWR_DEFAULT_POSTURE
     posture = _check_vector(posture, "posture", 7)
-    lwr = KukaLWR(reference_posture=posture)
+    lwr = KukaLWR(reference_posture=posture, task_frames=task_frames)
     task_spaces = _check_task_spaces(task_spaces, lwr)
     policy = JointLimitAvoidancePolicy(p=p, alpha=alpha)
     start_spread = _check_scalar(start_spread, "start_spread", low=0.0)
@@ -353,11 +611,19 @@ default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
         starts.append(
             posture + rng.uniform(-start_spread, start_spread, size=(n_trajectories, 7))
         )
-        targets.append(
-            np.column_stack(
-                [rng.uniform(*ranges[i], size=n_trajectories) for i in rows]
+        R = lwr._tilt(space)
+        if R is None or min(rows) >= 3:
+            target = [rng.uniform(*ranges[i], size=n_trajectories) for i in rows]
+        else:
+            point = np.column_stack(
+                [rng.uniform(*ranges[i], size=n_trajectories) for i in range(3)]
             )
-        )
+            point = point @ R  # rows R^T p*, in the task frame
+            target = [
+                point[:, i] if i < 3 else rng.uniform(*ranges[i], size=n_trajectories)
+                for i in rows
+            ]
+        targets.append(np.column_stack(target))
         gains.append(rng.uniform(*gain_range, size=n_trajectories))
     data = _simulate_groups(
         policy, lwr, task_spaces, starts, targets, gains, n_steps, dt
@@ -378,6 +644,7 @@ default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
         z_range=tuple(ranges[2].tolist()),
         orientation_range=tuple(orientation_range.tolist()),
         gain_range=tuple(gain_range.tolist()),
+        task_frames=_frames_as_lists(lwr.task_frames),
         dt=dt,
         noise=noise,
         random_state=random_state,
@@ -397,6 +664,7 @@ default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
         f"U{[round(v, 4) for v in params['orientation_range']]} rad; "
         f"start q ~ q0 + U[-{start_spread}, {start_spread}], "
         f"q0 = {np.round(posture, 3).tolist()}; noise = {noise}.\n"
+        f"{_describe_frames(lwr, task_spaces)}\n"
     )
     return _finish(
         data,
