@@ -23,6 +23,20 @@ policy to match a wrong constraint with the full weight of a good one. With
 which makes it ``(||v_n||^2 - v_n . pi(x_n))^2``: the errors of all terms then
 have about the same size (the weights of generalised least squares), and
 the exact case is unchanged. ``weighting="uniform"`` is the paper's eq. (5).
+
+Projections. When the nullspace projection ``N_n = I - A_n^+ A_n`` of each
+sample is known (or learnt), step 2 can use every nullspace direction of a
+sample, not only that of ``v_n`` (Armesto et al., ICRA 2017):
+
+    min sum_n w_n || N_n (y_n - pi(x_n)) ||^2 + alpha ||W||^2.
+
+Still linear least squares in ``W``: with ``g_1 .. g_k`` an orthonormal basis
+of the range of ``N_n`` (``k = rank N_n``), sample n gives the ``k`` design
+rows ``kron(g_i, f_n)`` with targets ``g_i . y_n``, factored as above. ``y``
+may be the raw actions: ``N u = N pi`` for the true policy, so the task part
+drops out. For ``N_n = v_hat_n v_hat_n^T`` this is the objective above, and
+``weighting="norm"`` (weights ``||N_n y_n||^2``) keeps that identity, so the
+projected fit generalises the direction-only one under either weighting.
 """
 
 import copy
@@ -33,6 +47,7 @@ from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import (
     _check_sample_weight,
+    check_array,
     check_is_fitted,
 )
 
@@ -56,7 +71,7 @@ from sklearn_nullspace._validation import (
     validate_states,
     validate_states_targets,
 )
-from sklearn_nullspace.metrics import inconsistency_error
+from sklearn_nullspace.metrics import inconsistency_error, total_variance
 
 __all__ = ["ConstraintConsistentPolicy"]
 
@@ -116,15 +131,38 @@ class _ConsistentFactor:
     condition number costs nothing, such as a local model's ``(x - c, 1)``.
     Its singular values are cut at ``max(rcond, 1e-7)`` relative: below
     about 1e-8, squaring leaves them to round-off.
+
+    ``rows`` (a :class:`_ProjectedRows`) replaces the one row per sample,
+    ``kron(v_hat_n, f_n)`` with target ``||v_n||``, by the rows of the
+    projected objective: ``k_n = rank(N_n)`` rows per sample, each with the
+    features ``f_n`` of its sample. ``V`` then only gives ``d``, and the
+    weights are still one per sample.
     """
 
     def __init__(
-        self, features, V, weights=None, rcond=1e-12, chunk_size=CHUNK_SIZE, gram=False
+        self,
+        features,
+        V,
+        weights=None,
+        rcond=1e-12,
+        chunk_size=CHUNK_SIZE,
+        gram=False,
+        rows=None,
     ):
         n, self.d = V.shape
-        norms = np.linalg.norm(V, axis=1)
-        directions = V / np.where(norms > 0, norms, 1.0)[:, None]
-        w = np.ones(n) if weights is None else weights
+        if rows is None:
+            norms = np.linalg.norm(V, axis=1)
+            directions = V / np.where(norms > 0, norms, 1.0)[:, None]
+            # n = total weight, so a weight of 2 acts like a repeated row.
+            n_eff = float(n if weights is None else np.sum(weights))
+        else:
+            directions, norms, owner = rows.G, rows.t, rows.owner
+            weights = None if weights is None else weights[owner]
+            features = _rows_of_samples(features, owner)
+            # GCV's n is the number of scalar observations: every sample adds
+            # rank(N_n) of them, each counted with the sample's weight.
+            n_eff = float(len(norms) if weights is None else np.sum(weights))
+        w = np.ones(len(norms)) if weights is None else weights
         self.total = float(w @ norms**2)
         if gram:
             # sum_n w_n kron(v_hat v_hat^T, f f^T) = V S^2 V^T,
@@ -156,8 +194,7 @@ class _ConsistentFactor:
         keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
         self.svals, self.proj, self.Vt = svals[keep], proj[keep], Vt[keep]
         self.m = Vt.shape[1] // self.d
-        # n = total weight, so a weight of 2 acts like a repeated row.
-        self.n_eff = float(n if weights is None else np.sum(weights))
+        self.n_eff = n_eff
 
     def solve(self, alpha):
         """Weights ``(d, m)`` and the penalty used (``"gcv"``: chosen here)."""
@@ -165,6 +202,104 @@ class _ConsistentFactor:
             alpha = _gcv_alpha(self.svals, self.proj, self.total, self.n_eff)
         coef = self.Vt.T @ (self.proj * self.svals / (self.svals**2 + alpha))
         return coef.reshape(self.d, self.m), float(alpha)
+
+
+class _ProjectedRows:
+    """The rows of ``sum_n ||N_n (y_n - W f_n)||^2`` in output space.
+
+    With ``N_n^T N_n = Q diag(mu) Q^T``, ``||N_n r||^2 = sum_i mu_i (q_i . r)^2``:
+    row ``g = sqrt(mu_i) q_i`` (design row ``kron(g, f_n)``, the ordering of
+    ``coef.reshape(d, m)``) with target ``g . y_n``, one per eigenvalue
+    ``mu_i > 1/2``. For a projector (``mu`` is 0 or 1) these are an orthonormal
+    basis of its range: ``rank(N_n)`` rows instead of ``d``, the same
+    objective.
+
+    Attributes
+    ----------
+    G : ndarray of shape (n_rows, d)
+        Output-space rows, sample by sample.
+    t : ndarray of shape (n_rows,)
+        Their targets ``g . y_n``.
+    owner : ndarray of shape (n_rows,)
+        The sample of each row (non-decreasing).
+    rank : ndarray of shape (n_samples,)
+        Rows per sample, ``rank(N_n)``.
+    """
+
+    def __init__(self, N, Y):
+        mu, Q = np.linalg.eigh(np.einsum("nki,nkj->nij", N, N))
+        kept = mu > 0.5
+        # (n, d, d) -> rows q_i^T, selected sample by sample in order.
+        rows = np.swapaxes(Q, 1, 2) * np.sqrt(np.clip(mu, 0.0, None))[:, :, None]
+        self.G = rows[kept]
+        self.owner = np.nonzero(kept)[0]
+        self.t = np.einsum("ij,ij->i", self.G, Y[self.owner])
+        self.rank = kept.sum(axis=1)
+
+    def subset(self, mask):
+        """The rows of the samples in the boolean ``mask``, renumbered."""
+        sub = copy.copy(self)
+        in_rows = mask[self.owner]
+        sub.G, sub.t = self.G[in_rows], self.t[in_rows]
+        sub.owner = (np.cumsum(mask) - 1)[self.owner[in_rows]]
+        sub.rank = self.rank[mask]
+        return sub
+
+    def sample_sq_norms(self):
+        """``||N_n y_n||^2`` per sample (over the kept directions)."""
+        return np.bincount(self.owner, weights=self.t**2, minlength=len(self.rank))
+
+
+def _rows_of_samples(features, owner):
+    """Features indexed by row: sample ``owner[r]``'s features for row ``r``.
+
+    A callable is called once per block of rows, for the samples that block
+    spans (``owner`` is non-decreasing), so that memory stays at one block.
+    """
+    if not callable(features):
+        return features[owner]
+
+    def rows(start, stop):
+        first, last = owner[start], owner[stop - 1] + 1
+        return features(first, last)[owner[start:stop] - first]
+
+    return rows
+
+
+def _check_projections(projections, n_samples, d):
+    """Return ``projections`` as float64 (n_samples, d, d), checked to be projectors.
+
+    Symmetric and idempotent within ``1e-6 sqrt(d)`` in the Frobenius norm of
+    each sample's matrix (a projector's is ``sqrt(rank) <= sqrt(d)``, so the
+    tolerance is relative); a ValueError names the first sample that is not.
+    """
+    N = check_array(
+        projections,
+        ensure_2d=False,
+        allow_nd=True,
+        dtype=np.float64,
+        input_name="projections",
+    )
+    if N.shape != (n_samples, d, d):
+        raise ValueError(
+            f"projections must have shape (n_samples, d, d) = {(n_samples, d, d)}, "
+            f"got {N.shape}."
+        )
+    tol = 1e-6 * np.sqrt(d)
+    for name, defect in (
+        ("symmetric", N - np.swapaxes(N, 1, 2)),
+        ("idempotent (N N = N)", N @ N - N),
+    ):
+        size = np.sqrt(np.einsum("nij,nij->n", defect, defect))
+        bad = np.flatnonzero(size > tol)
+        if bad.size:
+            raise ValueError(
+                f"projections must be orthogonal projectors (N = I - A^+ A), but "
+                f"{bad.size} of them are not {name}: the first, sample {bad[0]}, is "
+                f"off by {size[bad[0]]:.3g} in the Frobenius norm (tolerance "
+                f"{tol:.3g})."
+            )
+    return N
 
 
 def _gcv_alpha(svals, proj, total, n):
@@ -190,7 +325,15 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
 
     Fit it on step 1's predictions to recover the policy (the two-step
     method), or on raw actions for the paper's eq. (5) baseline (valid only
-    when the task-space commands ``b`` are zero).
+    when the task-space commands ``b`` are zero). Given each sample's
+    nullspace projection (``fit(X, y, projections=N)``), it minimises
+    ``sum_n ||N_n (y_n - pi(x_n))||^2`` instead, using every nullspace
+    direction of a sample; then raw actions are valid targets whatever
+    ``b`` (module docstring). Pipelines and ``GridSearchCV`` pass
+    ``projections`` on to :meth:`fit` and :meth:`score` under metadata
+    routing (``sklearn.set_config(enable_metadata_routing=True)``) without a
+    ``set_*_request`` call; without routing they do not pass it to
+    :meth:`score`, so held-out scores would be the direction-only ones.
 
     Parameters
     ----------
@@ -219,7 +362,12 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         and those samples would otherwise constrain the policy as strongly as
         any other with a wrong direction (module docstring). Use
         ``"uniform"`` (the paper's eq. 5) for exact nullspace components.
-        Multiplies ``sample_weight``.
+        With ``projections``, ``"norm"`` weights each sample by
+        ``||N_n y_n||^2`` relative to the mean over the objective's rows,
+        which keeps the objective the same as without projections when
+        ``N_n`` is the projection onto ``y_n``; ``"uniform"`` weights every
+        row alike, the natural choice when ``y`` are actions with noise of
+        the same size everywhere. Multiplies ``sample_weight``.
     random_state : int, RandomState instance or None, default=None
         Seeds the default basis's k-means.
 
@@ -237,7 +385,12 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         Ridge penalty used (chosen by GCV when ``alpha="gcv"``); one per local
         model for ``"local_linear"``.
     n_dropped_ : int
-        Training rows left out because their target had (near) zero norm.
+        Training samples left out as carrying nothing: of zero
+        ``sample_weight``, or with a target of (near) zero norm. With
+        ``projections``: of zero weight, or with ``N_n = 0`` (no nullspace
+        direction), or, with ``weighting="norm"`` only, with a (near) zero
+        projected target ``N_n y_n``; under ``"uniform"`` such a sample is
+        kept, since ``N_n pi(x_n) = 0`` is an observation.
     n_features_in_ : int
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (n_features_in_,)
@@ -255,7 +408,20 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
     >>> est = ConstraintConsistentPolicy(LinearFeatures()).fit(X, V)
     >>> bool(np.allclose(est.predict(X), pi))
     True
+
+    Knowing the projections, raw actions with a task part will do:
+
+    >>> N = masks[:, :, None] * np.eye(2)          # diag(mask): N = I - A^+ A
+    >>> U = V + (1 - masks) * rng.normal(size=(100, 2))  # plus A^+ b
+    >>> est = ConstraintConsistentPolicy(LinearFeatures()).fit(X, U, projections=N)
+    >>> bool(np.allclose(est.predict(X), pi))
+    True
     """
+
+    # Routers (Pipeline, GridSearchCV) pass ``projections`` on without a
+    # set_*_request call; routers slice it along its first axis, by sample.
+    __metadata_request__fit = {"projections": True}
+    __metadata_request__score = {"projections": True}
 
     _parameter_constraints = {
         "basis": [HasMethods(["fit", "transform"]), None],
@@ -284,7 +450,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         self.random_state = random_state
 
     @single_threaded_method
-    def fit(self, X, y, sample_weight=None):
+    def fit(self, X, y, projections=None, sample_weight=None):
         """Fit the policy to nullspace-component samples.
 
         Parameters
@@ -293,6 +459,14 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             States.
         y : array-like of shape (n_samples, d) or (n_samples,)
             Nullspace components (step 1's predictions), or raw actions.
+        projections : array-like of shape (n_samples, d, d), default=None
+            Nullspace projections ``N_n = I - A_n^+ A_n`` of each sample, known
+            or learnt. Given them, the fit minimises
+            ``sum_n w_n ||N_n (y_n - pi(x_n))||^2`` and uses every nullspace
+            direction of a sample, not only that of ``y_n``; ``y`` may then be
+            the raw actions (their task part ``A^+ b`` is projected away).
+            Each must be symmetric and idempotent. ``None``: the direction of
+            ``y_n`` only (the class's default objective).
         sample_weight : array-like of shape (n_samples,), default=None
             Sample weights.
 
@@ -301,9 +475,11 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         self : ConstraintConsistentPolicy
             The fitted estimator.
         """
-        return self._fit_path(X, y, sample_weight, [self.alpha])[0]
+        return self._fit_path(
+            X, y, sample_weight, [self.alpha], projections=projections
+        )[0]
 
-    def _fit_path(self, X, y, sample_weight, alphas):
+    def _fit_path(self, X, y, sample_weight, alphas, projections=None):
         """Fitted estimators, one per ridge penalty in ``alphas``.
 
         The first is ``self``, the others shallow copies sharing its basis
@@ -316,21 +492,27 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         w = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
         if not np.any(w > 0):
             raise ValueError("sample_weight is zero for every sample: nothing to fit.")
-        norms = np.linalg.norm(V, axis=1)
-        rms = np.sqrt(np.mean(norms**2))
-        if rms == 0:
-            raise ValueError(
-                "all targets Y are zero: they carry no direction to learn a policy "
-                "from."
-            )
-        informative = (norms > _ZERO_NORM * rms) & (w > 0)
-        self.n_dropped_ = int((~informative).sum())
-        X, V, w = X[informative], V[informative], w[informative]
-        if self.weighting == "norm":
-            # Relative to the weighted mean, so the total weight (GCV's n)
-            # is unchanged and a weight of 2 still acts like a repeated row.
-            sq = norms[informative] ** 2
-            w = w * sq / (np.sum(w * sq) / np.sum(w))
+        if projections is not None:
+            rows, informative, w = self._projected_problem(projections, V, w)
+            self.n_dropped_ = int((~informative).sum())
+            X, V = X[informative], V[informative]
+        else:
+            rows = None
+            norms = np.linalg.norm(V, axis=1)
+            rms = np.sqrt(np.mean(norms**2))
+            if rms == 0:
+                raise ValueError(
+                    "all targets Y are zero: they carry no direction to learn a "
+                    "policy from."
+                )
+            informative = (norms > _ZERO_NORM * rms) & (w > 0)
+            self.n_dropped_ = int((~informative).sum())
+            X, V, w = X[informative], V[informative], w[informative]
+            if self.weighting == "norm":
+                # Relative to the weighted mean, so the total weight (GCV's n)
+                # is unchanged and a weight of 2 still acts like a repeated row.
+                sq = norms[informative] ** 2
+                w = w * sq / (np.sum(w * sq) / np.sum(w))
         if self.model == "parametric":
             basis = clone(self.basis) if self.basis is not None else RBFFeatures(100)
             if (
@@ -343,7 +525,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             # Features made block by block inside the factorisation: memory
             # stays at one block, whatever the number of samples.
             factor = _ConsistentFactor(
-                lambda start, stop: basis.transform(X[start:stop]), V, w
+                lambda start, stop: basis.transform(X[start:stop]), V, w, rows=rows
             )
             path = []
             for k, alpha in enumerate(alphas):
@@ -359,7 +541,13 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
                 keep = weights[:, m] > _MIN_WEIGHT
                 feats = with_bias(X[keep] - center)
                 factors.append(
-                    _ConsistentFactor(feats, V[keep], weights[keep, m], gram=True)
+                    _ConsistentFactor(
+                        feats,
+                        V[keep],
+                        weights[keep, m],
+                        gram=True,
+                        rows=None if rows is None else rows.subset(keep),
+                    )
                 )
             self.centers_ = centers
             path = []
@@ -370,6 +558,39 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
                 est.alpha_ = np.array([a for _, a in fits])
                 path.append(est)
             return path
+
+    def _projected_problem(self, projections, V, w):
+        """Rows, kept samples and weights of the projected objective.
+
+        A sample is left out when it has no rows (``N_n = 0``: a constraint
+        of full rank hides the policy) or no weight; with
+        ``weighting="norm"`` also when ``||N_n y_n||`` is below ``1e-10`` of
+        its RMS (its weight would be zero).
+        """
+        rows = _ProjectedRows(_check_projections(projections, *V.shape), V)
+        informative = (rows.rank > 0) & (w > 0)
+        if not informative.any():
+            raise ValueError(
+                "every projection with a nonzero sample_weight is zero: no "
+                "nullspace direction to learn a policy from."
+            )
+        if self.weighting == "norm":
+            sq = rows.sample_sq_norms()
+            rms = np.sqrt(np.mean(sq[informative]))
+            if rms == 0:
+                raise ValueError(
+                    "all projected targets N_n y_n are zero, so weighting='norm' "
+                    "has no scale; use weighting='uniform'."
+                )
+            informative &= sq > (_ZERO_NORM * rms) ** 2
+        rows = rows.subset(informative)
+        w = w[informative]
+        if self.weighting == "norm":
+            # Relative to the weighted mean over rows, so the total row weight
+            # (GCV's n) is that of "uniform".
+            sq, k = sq[informative], rows.rank
+            w = w * sq / (np.sum(w * k * sq) / np.sum(w * k))
+        return rows, informative, w
 
     @single_threaded_method
     def predict(self, X):
@@ -395,11 +616,17 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         return out[:, 0] if self._y_1d else out
 
     @single_threaded_method
-    def score(self, X, y, sample_weight=None):
+    def score(self, X, y, projections=None, sample_weight=None):
         """One minus the normalised inconsistency; needs no ground truth.
 
+        Without ``projections``:
         ``1 - sum_n w_n ||y_n - P_n pi(x_n)||^2 / sum_n w_n ||y_n - mean(y)||^2``
         with ``P_n = y_n y_n^T / ||y_n||^2`` (paper eq. 5 on held-out data).
+        With them, the objective of the projected fit:
+        ``1 - sum_n w_n ||N_n (y_n - pi(x_n))||^2 / sum_n w_n ||z_n - mean(z)||^2``,
+        ``z_n = N_n y_n``: 1 when the policy reproduces the observed
+        nullspace motion, 0 as good as predicting its mean. For
+        ``N_n = P_n`` the two are the same.
 
         Parameters
         ----------
@@ -407,6 +634,10 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             States.
         y : array-like of shape (n_samples, d) or (n_samples,)
             Nullspace components or actions.
+        projections : array-like of shape (n_samples, d, d), default=None
+            Nullspace projections ``N_n`` of each sample, as in :meth:`fit`:
+            score a policy fitted with projections on held-out samples with
+            theirs.
         sample_weight : array-like of shape (n_samples,), default=None
             Sample weights.
 
@@ -417,7 +648,21 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         pi = self.predict(X)
         pi = pi.reshape(len(pi), -1)
         V = check_targets(y, *pi.shape)
-        return 1.0 - inconsistency_error(V, pi, sample_weight=sample_weight)
+        if projections is None:
+            return 1.0 - inconsistency_error(V, pi, sample_weight=sample_weight)
+        N = _check_projections(projections, *pi.shape)
+        Z = np.einsum("nij,nj->ni", N, V)
+        # total_variance validates sample_weight (and rejects all zeros).
+        total = total_variance(Z, sample_weight=sample_weight)
+        if total <= 0:
+            raise ValueError(
+                "the projected targets N_n y_n have zero variance (all equal), so "
+                "the score normalised by it is undefined."
+            )
+        residual = np.einsum("nij,nj->ni", N, V - pi)
+        w = None if sample_weight is None else np.asarray(sample_weight, dtype=float)
+        mse = float(np.average((residual**2).sum(axis=1), weights=w))
+        return 1.0 - mse / total
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
