@@ -9,6 +9,7 @@ which task space each sample was recorded in, this package learns ``pi``
 """
 
 from sklearn_nullspace._basis import LinearFeatures, RBFFeatures
+from sklearn_nullspace._constraint import TaskConstraintEstimator
 from sklearn_nullspace._local import LocalLinearRegressor
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
 from sklearn_nullspace._policy import ConstraintConsistentPolicy
@@ -22,6 +23,7 @@ __all__ = [
     "LocalLinearRegressor",
     "NullspaceComponentRegressor",
     "RBFFeatures",
+    "TaskConstraintEstimator",
     "TwoStepNullspaceLearner",
     "__version__",
     "select_policy_alpha",

@@ -1,6 +1,8 @@
 """The two-step method (paper Algorithm 1) as one estimator."""
 
+import inspect
 import numbers
+import warnings
 
 import numpy as np
 from scipy.sparse import issparse
@@ -21,6 +23,11 @@ from sklearn_nullspace._validation import (
 from sklearn_nullspace.metrics import total_variance
 
 __all__ = ["TwoStepNullspaceLearner", "select_policy_alpha"]
+
+# A learnt constraint that removes more than this fraction of the energy of
+# step 1's components does not explain them (step 1's own error out of the
+# nullspace was 0.4-1.4 % on the 7-DOF arm).
+_MAX_REMOVED = 0.1
 
 
 class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -57,6 +64,21 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         own, and stacking averages it down, at ``k`` times the step-1 cost.
         With one fit it is the paper's method.
 
+    constraint : TaskConstraintEstimator or None, default=None
+        If given, each group's constraint is learnt from step 1's components
+        and the actions (``TaskConstraintEstimator.fit(X, v, groups,
+        actions=u)``), and step 2 is fitted on the actions with the learnt
+        projections, ``min sum ||N_hat_n (u_n - pi(x_n))||^2``: every
+        nullspace direction at a sample is used, and step 1's error out of
+        the nullspace is gone (``docs/constraints.md``). Use it where the
+        nullspace has more than one dimension, or where the constraint's
+        candidate rows are known (a robot's Jacobian). A group whose learnt
+        constraint does not explain step 1's components (it removes more
+        than a tenth of their energy, or no constraint was found) keeps
+        step 1's components, with a ``UserWarning``
+        (``constraint_fallback_``). Needs a ``policy`` whose ``fit`` takes
+        ``projections``.
+
     Attributes
     ----------
     nullspace_ : NullspaceComponentRegressor
@@ -69,6 +91,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
     policy_alpha_errors_ : ndarray of shape (n_alphas,)
         Leave-one-task-space-out error of each of ``policy_alphas`` (only
         when ``policy_alphas`` is given).
+    constraint_ : TaskConstraintEstimator
+        The fitted constraint estimator (with ``constraint``).
+    constraint_removed_ : ndarray of shape (n_groups,)
+        Fraction of the energy of step 1's components that each group's
+        learnt projection removes (with ``constraint``): step 1's error out of
+        the learnt nullspace, small when the constraint is right.
+    constraint_fallback_ : ndarray of shape (n_groups,) of bool
+        Groups that kept step 1's components (with ``constraint``).
     groups_ : ndarray of shape (n_groups,)
         Group labels seen in fit.
     n_features_in_ : int
@@ -112,15 +142,23 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         "policy": [HasMethods(["fit", "predict"]), None],
         "policy_alphas": ["array-like", None],
         "n_nullspace_fits": [Interval(numbers.Integral, 1, None, closed="left")],
+        "constraint": [HasMethods(["fit", "predict_projection"]), None],
     }
 
     def __init__(
-        self, nullspace=None, policy=None, *, policy_alphas=None, n_nullspace_fits=1
+        self,
+        nullspace=None,
+        policy=None,
+        *,
+        policy_alphas=None,
+        n_nullspace_fits=1,
+        constraint=None,
     ):
         self.nullspace = nullspace
         self.policy = policy
         self.policy_alphas = policy_alphas
         self.n_nullspace_fits = n_nullspace_fits
+        self.constraint = constraint
 
     def _make_nullspace(self):
         return (
@@ -176,6 +214,16 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             if self.policy is not None
             else ConstraintConsistentPolicy()
         )
+        if self.constraint is not None:
+            if self.policy_alphas is not None:
+                raise ValueError(
+                    "policy_alphas cannot be combined with constraint; choose the "
+                    "policy's alpha with GridSearchCV instead."
+                )
+            self.policy_ = self._fit_with_constraint(
+                policy, X, np.asarray(Y, dtype=np.float64), V, groups, sample_weight
+            )
+            return self
         if self.policy_alphas is not None:
             U = stack(np.asarray(Y, dtype=np.float64)).reshape(V.shape)
             alpha, self.policy_alpha_errors_ = select_policy_alpha(
@@ -184,6 +232,121 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             policy.set_params(alpha=alpha)
         self.policy_ = policy.fit(X_all, V, **weighted)
         return self
+
+    def _fit_constraints(self, X, U, V, groups, sample_weight):
+        """Fit ``constraint`` and decide, per group, whether to use it.
+
+        Returns the projections (n, d, d) and a per-sample mask of the rows
+        whose group uses its learnt constraint.
+        """
+        weighted = {} if sample_weight is None else {"sample_weight": sample_weight}
+        est = clone(self.constraint).fit(X, V, groups=groups, actions=U, **weighted)
+        N = est.predict_projection(X, groups=groups)
+        removed = np.zeros(len(est.groups_))
+        for g, label in enumerate(est.groups_):
+            mask = groups == label
+            Vg = V[mask]
+            energy = float(np.sum(Vg**2))
+            kept = np.einsum("nij,nj->ni", N[mask], Vg)
+            removed[g] = float(np.sum((Vg - kept) ** 2)) / max(
+                energy, np.finfo(float).tiny
+            )
+        fallback = (removed > _MAX_REMOVED) | (est.n_constraints_ == 0)
+        if fallback.any():
+            warnings.warn(
+                "the learnt constraint of group(s) "
+                f"{est.groups_[fallback].tolist()} does not explain step 1's "
+                f"components (it removes {np.round(removed[fallback], 3).tolist()} "
+                f"of their energy, more than {_MAX_REMOVED}, or has no rows); those "
+                "groups keep step 1's components. Check that each group was "
+                "recorded under one constraint and that the candidate rows can "
+                "express it.",
+                UserWarning,
+                stacklevel=3,
+            )
+        return est, N, removed, fallback
+
+    def _fit_with_constraint(self, policy, X, U, V, groups, sample_weight):
+        """Step 2 with learnt projections (rows of fallback groups: step 1's)."""
+        if "projections" not in inspect.signature(policy.fit).parameters:
+            raise ValueError(
+                f"constraint needs a policy whose fit takes projections; "
+                f"{type(policy).__name__}.fit does not."
+            )
+        n = len(X)
+        U = U.reshape(n, -1)
+        V0 = V[:n].reshape(n, -1)
+        w = None if sample_weight is None else np.asarray(sample_weight, dtype=float)
+        est, N, removed, fallback = self._fit_constraints(X, U, V0, groups, w)
+        self.constraint_ = est
+        self.constraint_removed_ = removed
+        self.constraint_fallback_ = fallback
+        learnt = ~np.isin(groups, est.groups_[fallback])
+        # A fallback row enters as its component v with P = v v^T / ||v||^2,
+        # which is exactly the objective of the fit without projections.
+        parts_X, parts_Y, parts_P, parts_w = [X[learnt]], [U[learnt]], [N[learnt]], []
+        if w is not None:
+            parts_w.append(w[learnt])
+        for k in range(len(V) // n):
+            Vk = V[k * n : (k + 1) * n].reshape(n, -1)[~learnt]
+            norms = np.linalg.norm(Vk, axis=1)
+            keep = norms > 0
+            dirs = Vk[keep] / norms[keep, None]
+            parts_X.append(X[~learnt][keep])
+            parts_Y.append(Vk[keep])
+            parts_P.append(dirs[:, :, None] * dirs[:, None, :])
+            if w is not None:
+                parts_w.append(w[~learnt][keep])
+        weighted = {} if w is None else {"sample_weight": np.concatenate(parts_w)}
+        return policy.fit(
+            np.concatenate(parts_X),
+            np.concatenate(parts_Y),
+            projections=np.concatenate(parts_P),
+            **weighted,
+        )
+
+    def _learnt(self, groups):
+        """Rows whose group uses its learnt constraint."""
+        if getattr(self, "constraint_", None) is None:
+            return np.zeros(len(groups), dtype=bool)
+        used = self.constraint_.groups_[~self.constraint_fallback_]
+        return np.isin(groups, used)
+
+    @single_threaded_method
+    def predict_projection(self, X, groups=None):
+        """Learnt nullspace projections ``N_hat = I - A_hat^+ A_hat`` (``constraint``).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        groups : array-like of shape (n_samples,), default=None
+            Group labels seen in fit (optional with one group). A group not
+            seen in fit, or one that fell back to step 1's components
+            (``constraint_fallback_``), raises ``ValueError``.
+
+        Returns
+        -------
+        N : ndarray of shape (n_samples, d, d)
+        """
+        check_is_fitted(self)
+        if getattr(self, "constraint_", None) is None:
+            raise ValueError(
+                "predict_projection needs a learner fitted with constraint."
+            )
+        X = validate_states(self, X)
+        if groups is None and len(self.groups_) == 1:
+            groups = np.full(len(X), self.groups_[0], dtype=self.groups_.dtype)
+        groups = check_groups(groups, len(X))
+        rejected = np.intersect1d(
+            np.unique(groups), self.constraint_.groups_[self.constraint_fallback_]
+        )
+        if rejected.size:
+            raise ValueError(
+                f"the learnt constraint of group(s) {rejected.tolist()} was not used "
+                "(constraint_fallback_): no projection is known for them."
+            )
+        return self.constraint_.predict_projection(X, groups)
 
     def _nullspace_estimators(self):
         first = self._make_nullspace()
@@ -219,6 +382,11 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
     def predict_nullspace(self, X, groups=None):
         """Predict the nullspace component under each row's (seen) task space.
 
+        Step 1's model of it; for a group with a learnt constraint
+        (``constraint``), the learnt policy under the learnt constraint,
+        ``N_hat(x) pi(x)``, which has neither step 1's shrinkage nor its
+        error out of the nullspace.
+
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
@@ -232,7 +400,24 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         """
         check_is_fitted(self)
         X = validate_states(self, X)
-        return self.nullspace_.predict(X, groups=groups)
+        ns = self.nullspace_.predict(X, groups=groups)
+        if getattr(self, "constraint_", None) is None:
+            return ns
+        # Groups with a learnt constraint: the learnt policy under it, N_hat pi.
+        g = self._groups_or_single(groups, len(X))
+        learnt = self._learnt(g)
+        if learnt.any():
+            ns2 = ns.reshape(len(X), -1)
+            N = self.constraint_.predict_projection(X[learnt], g[learnt])
+            pi = np.asarray(self.policy_.predict(X[learnt])).reshape(learnt.sum(), -1)
+            ns2[learnt] = np.einsum("nij,nj->ni", N, pi)
+            ns = ns2.reshape(ns.shape)
+        return ns
+
+    def _groups_or_single(self, groups, n):
+        if groups is None and len(self.groups_) == 1:
+            return np.full(n, self.groups_[0], dtype=self.groups_.dtype)
+        return check_groups(groups, n)
 
     @single_threaded_method
     def decompose(self, X, Y, groups=None):
@@ -252,10 +437,21 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         task_part : ndarray of shape (n_samples, d) or (n_samples,)
             ``Y - ns``: the estimated ``A^+ b``.
         nullspace_part : ndarray of shape (n_samples, d) or (n_samples,)
-            The estimated ``N pi``.
+            The estimated ``N pi``: ``N_hat y`` for a group with a learnt
+            constraint (exact when the constraint is), step 1's component
+            otherwise.
         """
         ns = self.predict_nullspace(X, groups)
         Y = check_targets(Y, len(ns), ns.reshape(len(ns), -1).shape[1], name="Y")
+        if getattr(self, "constraint_", None) is not None:
+            X = validate_states(self, X)
+            g = self._groups_or_single(groups, len(X))
+            learnt = self._learnt(g)
+            if learnt.any():
+                ns2 = ns.reshape(len(X), -1)
+                N = self.constraint_.predict_projection(X[learnt], g[learnt])
+                ns2[learnt] = np.einsum("nij,nj->ni", N, Y[learnt])
+                ns = ns2.reshape(ns.shape)
         return Y.reshape(ns.shape) - ns, ns
 
     @single_threaded_method
@@ -273,6 +469,12 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
 
         For the true policy and ``v = ns`` every term is zero, since
         ``v_hat . y = ||ns|| = v_hat . pi``. Higher is better; 1 is perfect.
+
+        With ``constraint``, a row whose group has a learnt constraint
+        contributes ``||N_hat_n (y_n - pi(x_n))||^2`` instead: every direction
+        of its learnt nullspace, not only ``v_hat``'s. A task space not seen
+        in fit gets its step-1 model and its constraint fitted here on the
+        given rows, with the same fallback as in fit.
 
         The directions ``v_hat`` come from the learner's own step 1, so two
         learners with different step-1 models are measured with different
@@ -306,9 +508,13 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         new_task_space = groups is None
         groups = check_groups(groups, len(X))
         V = np.zeros_like(U)
+        N = np.zeros((len(X), U.shape[1], U.shape[1]))
+        projected = np.zeros(len(X), dtype=bool)
+        has_constraint = getattr(self, "constraint_", None) is not None
         for label in np.unique(groups):
             mask = groups == label
-            if label in self.groups_ and not new_task_space:
+            seen = label in self.groups_ and not new_task_space
+            if seen:
                 pred = self.nullspace_.predict(X[mask], groups=groups[mask])
             else:
                 step1 = self._make_nullspace().fit(
@@ -316,9 +522,27 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
                 )
                 pred = step1.predict(X[mask], groups=groups[mask])
             V[mask] = np.asarray(pred).reshape(-1, U.shape[1])
+            if not has_constraint:
+                continue
+            if seen:
+                if self._learnt(groups[mask])[0]:
+                    N[mask] = self.constraint_.predict_projection(X[mask], groups[mask])
+                    projected[mask] = True
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)
+                    est, N_new, _, fallback = self._fit_constraints(
+                        X[mask], U[mask], V[mask], groups[mask], None
+                    )
+                if not fallback[0]:
+                    N[mask] = N_new
+                    projected[mask] = True
         norms = np.linalg.norm(V, axis=1)
         directions = V / np.where(norms > 0, norms, 1.0)[:, None]
         sq = np.einsum("ij,ij->i", directions, U - pi) ** 2
+        if projected.any():
+            resid = np.einsum("nij,nj->ni", N[projected], (U - pi)[projected])
+            sq[projected] = np.sum(resid**2, axis=1)
         w = None if sample_weight is None else np.asarray(sample_weight, dtype=float)
         total = total_variance(U, sample_weight=w)
         if total <= 0:

@@ -10,10 +10,18 @@ Variances use ``ddof=0``.
 ``nullspace_error``, ``unconstrained_policy_error`` and
 ``constrained_policy_error`` need ground truth, so they are for experiments on
 simulated plants. ``projection_error`` needs only the observed actions.
+
+Three more score a *learnt constraint*, a nullspace projection ``N_pred_n``
+per sample; they are those of the authors' CCL toolbox (Lin, Howard &
+Vijayakumar, ICRA 2015). ``projected_observation_error`` (nPOE) needs no
+ground truth, only the observed nullspace motion; ``projected_policy_error``
+(nPPE, normalised by the variance of the true policy, as nCPE is) needs the
+true policy and constraint; ``subspace_error`` (not normalised) needs the true
+constraint.
 """
 
 import numpy as np
-from sklearn.utils.validation import check_array, check_consistent_length
+from sklearn.utils.validation import check_array
 
 from sklearn_nullspace._validation import check_scale
 
@@ -23,6 +31,9 @@ __all__ = [
     "inconsistency_error",
     "unconstrained_policy_error",
     "constrained_policy_error",
+    "projected_observation_error",
+    "projected_policy_error",
+    "subspace_error",
     "total_variance",
 ]
 
@@ -53,9 +64,12 @@ def _weights(sample_weight, n):
     w = check_array(
         sample_weight, ensure_2d=False, dtype=np.float64, input_name="sample_weight"
     )
-    check_consistent_length(w, np.empty(n))
     if w.ndim != 1:
         raise ValueError(f"sample_weight must be 1-D, got shape {w.shape}.")
+    if len(w) != n:
+        raise ValueError(
+            f"sample_weight has {len(w)} entries but there are {n} samples."
+        )
     if np.any(w < 0):
         raise ValueError("sample_weight must be non-negative.")
     if not np.any(w > 0):
@@ -63,6 +77,30 @@ def _weights(sample_weight, n):
             "sample_weight is zero for every sample: the weighted error is undefined."
         )
     return w
+
+
+def _projections(name, N, shape=None):
+    """Validate an (n_samples, d, d) array of projections named ``name``.
+
+    Finite float64 values within :func:`check_scale`'s bounds. With ``shape``
+    given, ``N`` must have exactly that shape; otherwise any (n, d, d) shape.
+    """
+    N = check_array(
+        N, ensure_2d=False, allow_nd=True, dtype=np.float64, input_name=name
+    )
+    check_scale(N, name)
+    if shape is not None:
+        if N.shape != tuple(shape):
+            raise ValueError(
+                f"{name} must have shape (n_samples, d, d) = {tuple(shape)}, got "
+                f"{N.shape}."
+            )
+    elif N.ndim != 3 or N.shape[1] != N.shape[2]:
+        raise ValueError(
+            f"{name} must have shape (n_samples, d, d) (a d x d projection per "
+            f"sample), got {N.shape}."
+        )
+    return N
 
 
 def _project(a, onto):
@@ -225,12 +263,132 @@ def constrained_policy_error(pi_true, pi_pred, N, *, sample_weight=None):
     error : float
     """
     pi_true, pi_pred = _pair("pi_true", pi_true, "pi_pred", pi_pred)
-    N = check_array(N, ensure_2d=False, allow_nd=True, dtype=np.float64, input_name="N")
-    d = pi_true.shape[1]
-    if N.shape != (len(pi_true), d, d):
-        raise ValueError(
-            f"N must have shape (n_samples, d, d) = {(len(pi_true), d, d)}, got "
-            f"{N.shape}."
-        )
+    n, d = pi_true.shape
+    N = _projections("N", N, (n, d, d))
     diff = np.einsum("nij,nj->ni", N, pi_true - pi_pred)
     return _normalised((diff**2).sum(axis=1), pi_true, sample_weight, "pi_true")
+
+
+def projected_observation_error(y, N_pred, *, sample_weight=None):
+    """Normalised projected observation error, nPOE; needs no ground truth.
+
+    ``mean_n ||y_n - N_pred_n y_n||^2 / total_variance(y)``: how much of the
+    observed nullspace motion a learnt constraint would remove, normalised by
+    the total variance of ``y`` (the CCL toolbox's nPOE, Lin, Howard &
+    Vijayakumar 2015). With ``N_pred_n = I - A_n^+ A_n`` it is
+    ``mean_n ||A_n^+ A_n y_n||^2 / total_variance(y)``, zero when every
+    observation lies in the learnt nullspace.
+
+    It is 0 for ``N_pred = I`` (no constraint) and, for orthogonal
+    projections, never falls (and in general rises) with every row added to
+    the constraint, so it scores constraints of a fixed size but cannot choose
+    the number of constraints: fewer rows always look at least as good.
+
+    Parameters
+    ----------
+    y : array-like of shape (n_samples, d)
+        Observed nullspace motion: step 1's nullspace components ``v``, or the
+        actions ``u`` themselves when the data have no task part.
+    N_pred : array-like of shape (n_samples, d, d)
+        Learnt nullspace projections ``I - A_pred^+ A_pred`` of each sample.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights, for the mean and for the variance.
+
+    Returns
+    -------
+    error : float
+        0 is a perfect fit; 1 is as large as the variance of ``y``.
+
+    Raises
+    ------
+    ValueError
+        If ``N_pred`` is not of shape ``(n_samples, d, d)`` for ``y`` of shape
+        ``(n_samples, d)``, if an input is not finite, or if ``y`` has zero
+        variance.
+    """
+    y = _as_2d("y", y)
+    n, d = y.shape
+    N_pred = _projections("N_pred", N_pred, (n, d, d))
+    diff = y - np.einsum("nij,nj->ni", N_pred, y)
+    return _normalised((diff**2).sum(axis=1), y, sample_weight, "y")
+
+
+def projected_policy_error(pi_true, N_true, N_pred, *, sample_weight=None):
+    """Normalised projected policy error, nPPE; needs the true policy and constraint.
+
+    ``mean_n ||N_n pi_n - N_pred_n pi_n||^2 / total_variance(pi_true)``: how
+    far the true policy projected by the learnt constraint is from the true
+    nullspace motion ``N pi`` (the CCL toolbox's nPPE, Lin, Howard &
+    Vijayakumar 2015). Normalised by the variance of ``pi``, not of ``N pi``,
+    as nCPE (:func:`constrained_policy_error`) is, so the two compare.
+    Zero for ``N_pred = N_true``.
+
+    Parameters
+    ----------
+    pi_true : array-like of shape (n_samples, d)
+        True policy.
+    N_true : array-like of shape (n_samples, d, d)
+        True nullspace projections ``I - A^+ A`` of each sample.
+    N_pred : array-like of shape (n_samples, d, d)
+        Learnt nullspace projections of each sample.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights, for the mean and for the variance.
+
+    Returns
+    -------
+    error : float
+
+    Raises
+    ------
+    ValueError
+        If ``N_true`` or ``N_pred`` is not of shape ``(n_samples, d, d)`` for
+        ``pi_true`` of shape ``(n_samples, d)``, if an input is not finite, or
+        if ``pi_true`` has zero variance.
+    """
+    pi_true = _as_2d("pi_true", pi_true)
+    n, d = pi_true.shape
+    N_true = _projections("N_true", N_true, (n, d, d))
+    N_pred = _projections("N_pred", N_pred, (n, d, d))
+    diff = np.einsum("nij,nj->ni", N_true - N_pred, pi_true)
+    return _normalised((diff**2).sum(axis=1), pi_true, sample_weight, "pi_true")
+
+
+def subspace_error(N_true, N_pred, *, sample_weight=None):
+    """Mean squared Frobenius distance between true and learnt projections.
+
+    ``mean_n ||N_pred_n - N_n||_F^2`` (weighted by ``sample_weight``), *not*
+    normalised. Needs the true constraint.
+
+    For orthogonal projections ``P`` and ``Q`` onto subspaces of dimensions
+    ``p`` and ``q``, ``||P - Q||_F^2 = p + q - 2 tr(PQ)
+    = |p - q| + 2 sum_i sin^2(theta_i)`` over the ``min(p, q)`` principal
+    angles ``theta_i`` between the subspaces; for equal ranks it is exactly
+    ``||P - Q||_F^2 = 2 sum_i sin^2(theta_i)``. Each sample's term is
+    therefore at most ``p + q`` (at most ``2 d`` in all), and it is 0 only
+    when the two subspaces coincide; the error is 0 only when they coincide
+    at every sample of positive weight.
+
+    Parameters
+    ----------
+    N_true : array-like of shape (n_samples, d, d)
+        True nullspace projections ``I - A^+ A`` of each sample.
+    N_pred : array-like of shape (n_samples, d, d)
+        Learnt nullspace projections of each sample.
+    sample_weight : array-like of shape (n_samples,), default=None
+        Sample weights.
+
+    Returns
+    -------
+    error : float
+
+    Raises
+    ------
+    ValueError
+        If ``N_true`` is not of shape ``(n_samples, d, d)``, if ``N_pred``'s
+        shape differs from it, or if an input is not finite.
+    """
+    N_true = _projections("N_true", N_true)
+    N_pred = _projections("N_pred", N_pred, N_true.shape)
+    w = _weights(sample_weight, len(N_true))
+    sq_err = ((N_pred - N_true) ** 2).sum(axis=(1, 2))
+    return float(np.average(sq_err, weights=w))
