@@ -186,7 +186,8 @@ def write_markdown(frame, path, *, max_angle, n_trajectories, wall):
         commit_line(source_stamp()),
         "",
         "Produced by `python benchmarks/bench_constraint.py` "
-        f"({frame.config.nunique()} configurations: random task frames up to {max_angle} degrees, random "
+        f"({frame.config.nunique()} configurations: random task frames up to "
+        f"{max_angle} degrees, random "
         f"postures, {n_trajectories} trajectories x 40 steps per task space, p = 2; "
         "step 1 the KUKA experiment's). Subspace error `mean ||N_hat - N||_F^2` on "
         "held-out trajectories; a configuration passes when it is at most "

@@ -31,8 +31,10 @@ from sklearn_nullspace import (
     ConstraintConsistentPolicy,
     NullspaceComponentRegressor,
     RBFFeatures,
+    TaskConstraintEstimator,
     TwoStepNullspaceLearner,
 )
+from sklearn_nullspace.control import _NAMED_PLANTS
 from sklearn_nullspace.datasets import make_planar_arm, make_toy
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
@@ -187,6 +189,15 @@ def build_parser():
     p_fit.add_argument(
         "--policy-rbf", type=_positive_int, default=100, help="RBFs of the policy"
     )
+    p_fit.add_argument(
+        "--kinematics",
+        choices=sorted(_NAMED_PLANTS),
+        default=None,
+        help="the robot whose geometric Jacobian gives the candidate constraint "
+        "rows: each task space's constraint is learnt (TaskConstraintEstimator) "
+        "and step 2 uses the learnt projections; the state columns must be its "
+        "joint angles in order",
+    )
     p_fit.add_argument("--n-jobs", type=_n_jobs, default=None)
     p_fit.add_argument("--seed", type=int, default=0)
     p_fit.add_argument("-o", "--output", required=True, help="model file to write")
@@ -324,6 +335,15 @@ def fit_csv(args):
     _check_output(args.output, args.force)
     frame = _read(args.data, state + action + [args.group])
     X, U, groups = frame[state], frame[action].to_numpy(), frame[args.group].to_numpy()
+    constraint = None
+    if args.kinematics is not None:
+        plant = _NAMED_PLANTS[args.kinematics]()
+        if len(state) != plant.n_joints or len(action) != plant.n_joints:
+            raise CommandError(
+                f"--kinematics {args.kinematics} needs {plant.n_joints} state and "
+                f"action columns (its joints), got {len(state)} and {len(action)}."
+            )
+        constraint = TaskConstraintEstimator(plant.jacobian, random_state=args.seed)
     learner = TwoStepNullspaceLearner(
         NullspaceComponentRegressor(
             RBFFeatures(args.rbf), n_jobs=args.n_jobs, random_state=args.seed
@@ -331,7 +351,12 @@ def fit_csv(args):
         ConstraintConsistentPolicy(
             RBFFeatures(args.policy_rbf, random_state=args.seed)
         ),
-        policy_alphas=POLICY_ALPHAS if len(np.unique(groups)) >= 3 else None,
+        policy_alphas=(
+            POLICY_ALPHAS
+            if len(np.unique(groups)) >= 3 and constraint is None
+            else None
+        ),
+        constraint=constraint,
     )
     learner.fit(X, U, groups)
     save_model(args.output, {"model": learner, "state": state, "action": action})
@@ -340,6 +365,15 @@ def fit_csv(args):
         learner.groups_, learner.nullspace_.training_error_, strict=True
     ):
         print(f"  {label}: training E1 {e1:.3e}")
+    if constraint is not None:
+        for label, c, fallback in zip(
+            learner.groups_,
+            learner.constraint_.n_constraints_,
+            learner.constraint_fallback_,
+            strict=True,
+        ):
+            used = "kept step 1's components" if fallback else "used in step 2"
+            print(f"  {label}: learnt {c} constraint row(s), {used}")
     print(f"consistency score (1 is perfect): {learner.score(X, U, groups):.6f}")
     print(f"wrote {args.output}")
     return 0
