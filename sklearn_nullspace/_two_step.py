@@ -24,10 +24,10 @@ from sklearn_nullspace.metrics import total_variance
 
 __all__ = ["TwoStepNullspaceLearner", "select_policy_alpha"]
 
-# A learnt constraint that removes more than this fraction of the energy of
-# step 1's components does not explain them (step 1's own error out of the
-# nullspace was 0.4-1.4 % on the 7-DOF arm).
-_MAX_REMOVED = 0.1
+# A learnt constraint whose joint fit leaves more than this fraction of the
+# unconstrained fit's residual does not explain the actions (the 7-DOF arm's
+# right constraints leave less than 1 %: benchmarks/results/constraint_*).
+_MAX_UNEXPLAINED = 0.1
 
 
 class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -73,10 +73,10 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         the nullspace is gone (``docs/constraints.md``). Use it where the
         nullspace has more than one dimension, or where the constraint's
         candidate rows are known (a robot's Jacobian). A group whose learnt
-        constraint does not explain step 1's components (it removes more
-        than a tenth of their energy, or no constraint was found) keeps
-        step 1's components, with a ``UserWarning``
-        (``constraint_fallback_``). Needs a ``policy`` whose ``fit`` takes
+        constraint does not explain its actions (the joint fit leaves more
+        than a tenth of the unconstrained fit's residual,
+        ``constraint_.objective_``, or no constraint was found) keeps step
+        1's components, with a ``UserWarning`` (``constraint_fallback_``). Needs a ``policy`` whose ``fit`` takes
         ``projections``.
 
     Attributes
@@ -251,16 +251,15 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             removed[g] = float(np.sum((Vg - kept) ** 2)) / max(
                 energy, np.finfo(float).tiny
             )
-        fallback = (removed > _MAX_REMOVED) | (est.n_constraints_ == 0)
+        fallback = (est.objective_ > _MAX_UNEXPLAINED) | (est.n_constraints_ == 0)
         if fallback.any():
             warnings.warn(
                 "the learnt constraint of group(s) "
-                f"{est.groups_[fallback].tolist()} does not explain step 1's "
-                f"components (it removes {np.round(removed[fallback], 3).tolist()} "
-                f"of their energy, more than {_MAX_REMOVED}, or has no rows); those "
-                "groups keep step 1's components. Check that each group was "
-                "recorded under one constraint and that the candidate rows can "
-                "express it.",
+                f"{est.groups_[fallback].tolist()} does not explain the actions "
+                f"(relative residual {np.round(est.objective_[fallback], 3).tolist()}"
+                f", more than {_MAX_UNEXPLAINED}, or no rows); those groups keep "
+                "step 1's components. Check that each group was recorded under "
+                "one constraint and that the candidate rows can express it.",
                 UserWarning,
                 stacklevel=3,
             )

@@ -173,3 +173,39 @@ def test_demo_prints_a_table_of_both_methods(monkeypatch):
     rows = [line for line in out.getvalue().splitlines() if line.startswith("| toy")]
     assert len(rows) == 2 and "two-step (ours)" in rows[0] and "direct" in rows[1]
     assert all(len(row.split("|")) == 8 for row in rows)
+
+
+def test_kinematics_needs_the_robots_joint_columns(tmp_path, capsys):
+    csv = tmp_path / "demos.csv"
+    pd.DataFrame({"x1": [0.0, 1.0], "x2": [1.0, 0.0], "u1": [1.0, 0.0], "g": 0}).to_csv(
+        csv, index=False
+    )
+    model = tmp_path / "m.joblib"
+    assert main(_fit_args(csv, model, "--kinematics", "kuka_lwr")) == 2
+    line = _one_error_line(capsys)
+    assert "kuka_lwr" in line and "7 state and action columns" in line
+    assert not model.exists()
+
+
+def test_kinematics_learns_the_constraints_of_the_planar_arm(tmp_path, capsys):
+    from sklearn_nullspace.datasets import make_planar_arm
+
+    data = make_planar_arm(n_trajectories=12, n_steps=25, random_state=0, as_frame=True)
+    csv = tmp_path / "demos.csv"
+    data.frame.to_csv(csv, index=False)
+    model = tmp_path / "m.joblib"
+    args = _fit_args(
+        csv,
+        model,
+        "--kinematics",
+        "planar_arm",
+        state=",".join(data.X.columns),
+        action=",".join(data.U.columns),
+        group="group",
+    )
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    # The planar arm's task spaces have two rows each, all used in step 2.
+    assert out.count("learnt 2 constraint row(s), used in step 2") == 3, out
+    fitted = cli.load_model(model)["model"]
+    assert fitted.constraint_ is not None
