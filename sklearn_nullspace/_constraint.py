@@ -109,11 +109,15 @@ class _ConstraintModel:
         return Py, s, N, jac.reshape(n, -1, d).transpose(0, 2, 1)
 
 
-def _levenberg_marquardt(evaluate, params, max_iter, tol):
+def _levenberg_marquardt(evaluate, params, max_iter, tol, retract=None):
     """Minimise ``evaluate(params) -> (f, g, H)`` by damped Gauss-Newton.
 
-    ``evaluate(params, value_only=True)`` returns ``f`` alone. Returns the
-    parameters, the final value and the iterations used.
+    ``evaluate(params, value_only=True)`` returns ``f`` alone. ``retract``,
+    if given, maps each accepted point to an equivalent one (same value):
+    the constraint's objective depends only on the row space, so without it
+    the steps can drift along the rows' scale until some rows dwarf the
+    others and the projector loses them to rounding (a spurious zero).
+    Returns the parameters, the final value and the iterations used.
     """
     f, g, H = evaluate(params)
     mu = 1e-3
@@ -135,7 +139,14 @@ def _levenberg_marquardt(evaluate, params, max_iter, tol):
                 return params, f, it
         decrease = f - f_trial
         params, mu = trial, max(mu / 3.0, 1e-10)
+        if retract is not None:
+            params = retract(params)
+        f_prev = f
         f, g, H = evaluate(params)
+        if retract is not None:
+            # What the retracted point gained: at rounding level a step the
+            # retraction undoes is no decrease (and would cycle).
+            decrease = f_prev - f
         if decrease <= tol * f_trial:
             return params, f, it
     return params, f, max_iter
@@ -206,7 +217,7 @@ class TaskConstraintEstimator(BaseEstimator):
         Samples per group used by the fit, drawn at random without
         replacement when a group has more. The constraint has few parameters;
         this bounds the cost.
-    max_iter : int, default=50
+    max_iter : int, default=100
         Levenberg-Marquardt iterations per fit.
     tol : float, default=1e-9
         Relative decrease of the objective at which a fit stops.
@@ -287,7 +298,7 @@ class TaskConstraintEstimator(BaseEstimator):
         alpha=1e-6,
         loss="robust",
         max_samples=4000,
-        max_iter=50,
+        max_iter=100,
         tol=1e-9,
         random_state=None,
     ):
@@ -409,6 +420,11 @@ class TaskConstraintEstimator(BaseEstimator):
             F = basis.fit(Xg).transform(Xg)
         fitter = _GroupFit(model, Yg, None if U is None else U[rows], F, wg, self)
         c_max = min(r, d - 1)
+        if c_max == 0:
+            # One coordinate (or no candidate row): a row would remove all of
+            # the motion, so the only constraint consistent with it is none.
+            empty = np.zeros((psi.shape[1], 0, r))
+            return 0, np.array([]), empty, scale, state_basis, 0.0, 0
         sizes = (
             range(1, c_max + 1)
             if self.n_constraints == "auto"
@@ -431,7 +447,7 @@ class TaskConstraintEstimator(BaseEstimator):
             ratios = scan.ratios({c: f[1] for c, f in fits.items()}, c_max)
             best = int(np.argmax(ratios))
             c = best + 1 if ratios[best] >= self.gap else 0
-            if c and scan is not fitter:
+            if c and (scan is not fitter or scan_loss != self.loss):
                 fits[c] = fitter.fit(c, self.loss)
         else:
             ratios, c = np.array([]), sizes[0]
@@ -648,8 +664,14 @@ class _GroupFit:
                 penalty[0] = self._ridge(H)
             return f, g + penalty[0] * diff, H + penalty[0] * np.eye(len(params))
 
+        # A constant Lambda (no penalty): keep its rows orthonormal.
+        retract = (
+            (lambda p: self._normalise(p.reshape(shape)).ravel())
+            if shape[0] == 1
+            else None
+        )
         params, value, n_iter = _levenberg_marquardt(
-            evaluate, theta.ravel(), self.est.max_iter, self.est.tol
+            evaluate, theta.ravel(), self.est.max_iter, self.est.tol, retract
         )
         return params.reshape(shape), value, n_iter
 
@@ -732,11 +754,19 @@ class _GroupFit:
             H[n_theta:, n_theta:] += ridges["W"] * np.eye(d * m)
             return f, np.concatenate([g_t, g_w]), H
 
+        retract = None
+        if shape[0] == 1:  # a constant Lambda: keep its rows orthonormal
+
+            def retract(p):
+                theta_p = self._normalise(p[:n_theta].reshape(shape))
+                return np.concatenate([theta_p.ravel(), p[n_theta:]])
+
         params, value, n_iter = _levenberg_marquardt(
             evaluate,
             np.concatenate([theta.ravel(), W.ravel()]),
             self.est.max_iter,
             self.est.tol,
+            retract,
         )
         theta = params[:n_theta].reshape(shape)
         return theta, params[n_theta:].reshape(d, m), value, n_iter

@@ -150,6 +150,9 @@ class _ConsistentFactor:
         rows=None,
     ):
         n, self.d = V.shape
+        if rows is not None and gram:
+            self._projected_gram(features, rows, weights, rcond)
+            return
         if rows is None:
             norms = np.linalg.norm(V, axis=1)
             directions = V / np.where(norms > 0, norms, 1.0)[:, None]
@@ -196,6 +199,34 @@ class _ConsistentFactor:
         self.m = Vt.shape[1] // self.d
         self.n_eff = n_eff
 
+    def _projected_gram(self, features, rows, weights, rcond):
+        """The gram path with projections: ``sum_n w_n kron(M_n, f_n f_n^T)``.
+
+        ``M_n = sum_i g_i g_i^T`` over sample ``n``'s rows (``N_n`` for a
+        projector): one ``d^2 x m^2`` product over samples instead of
+        ``rank(N_n)`` Khatri-Rao rows per sample, a quarter of the flops for
+        a 4-D nullspace.
+        """
+        t, owner, M, Ny = rows.t, rows.owner, rows.M, rows.My
+        F = np.asarray(features)
+        n, m = F.shape
+        d = self.d
+        w = np.ones(n) if weights is None else weights
+        FF = (F[:, :, None] * F[:, None, :]).reshape(n, m * m)
+        gram = ((M.reshape(n, d * d) * w[:, None]).T @ FF).reshape(d, d, m, m)
+        gram = gram.transpose(0, 2, 1, 3).reshape(d * m, d * m)
+        rhs = ((Ny * w[:, None]).T @ F).ravel()
+        eig, vecs = np.linalg.eigh(gram)
+        svals, Vt = np.sqrt(np.clip(eig, 0.0, None)), vecs.T
+        proj = (Vt @ rhs) / np.where(svals > 0, svals, 1.0)
+        rcond = max(rcond, 1e-7)
+        keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
+        self.svals, self.proj, self.Vt = svals[keep], proj[keep], Vt[keep]
+        self.m = m
+        self.total = float(np.sum(w[owner] * t**2))
+        # GCV's n: every sample adds rank(N_n) observations (module notes).
+        self.n_eff = float(np.sum(w[owner]))
+
     def solve(self, alpha):
         """Weights ``(d, m)`` and the penalty used (``"gcv"``: chosen here)."""
         if alpha == "gcv":
@@ -235,6 +266,11 @@ class _ProjectedRows:
         self.owner = np.nonzero(kept)[0]
         self.t = np.einsum("ij,ij->i", self.G, Y[self.owner])
         self.rank = kept.sum(axis=1)
+        # Per sample: M = sum_i g_i g_i^T and M y (the local models' gram
+        # path), made once rather than per local model.
+        G_full = rows * kept[:, :, None]
+        self.M = np.einsum("nki,nkj->nij", G_full, G_full)
+        self.My = np.einsum("nij,nj->ni", self.M, Y)
 
     def subset(self, mask):
         """The rows of the samples in the boolean ``mask``, renumbered."""
@@ -243,6 +279,7 @@ class _ProjectedRows:
         sub.G, sub.t = self.G[in_rows], self.t[in_rows]
         sub.owner = (np.cumsum(mask) - 1)[self.owner[in_rows]]
         sub.rank = self.rank[mask]
+        sub.M, sub.My = self.M[mask], self.My[mask]
         return sub
 
     def sample_sq_norms(self):

@@ -76,8 +76,8 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         constraint does not explain its actions (the joint fit leaves more
         than a tenth of the unconstrained fit's residual,
         ``constraint_.objective_``, or no constraint was found) keeps step
-        1's components, with a ``UserWarning`` (``constraint_fallback_``). Needs a ``policy`` whose ``fit`` takes
-        ``projections``.
+        1's components, with a ``UserWarning`` (``constraint_fallback_``).
+        Needs a ``policy`` whose ``fit`` takes ``projections``.
 
     Attributes
     ----------

@@ -20,6 +20,7 @@ from sklearn_nullspace import (
     LocalLinearRegressor,
     NullspaceComponentRegressor,
     RBFFeatures,
+    TaskConstraintEstimator,
     TwoStepNullspaceLearner,
 )
 
@@ -41,6 +42,7 @@ ESTIMATORS = [
     ConstraintConsistentPolicy(_rbf()),
     LocalLinearRegressor(),
     TwoStepNullspaceLearner(_nullspace(), ConstraintConsistentPolicy(_rbf())),
+    TaskConstraintEstimator(random_state=0),
 ]
 
 _STEP1_WEIGHTS = (
