@@ -27,7 +27,11 @@ Alternatives:
 - ``joint, auto``: the same with ``n_constraints="auto"``.
 
 A configuration passes when the mean subspace error is at most 1e-3 in every
-task space.
+task space. For ``joint, auto`` the script also fits the whole constraint-aware
+two-step learner (the same step 1, frozen; step 2 the paper's local linear
+models with the learnt projections) and reports its constrained policy error
+nCPE on the held-out trajectories, beside the same learner without the
+constraint.
 
 Usage::
 
@@ -51,19 +55,22 @@ import joblib
 import numpy as np
 import pandas as pd
 from sklearn.exceptions import ConvergenceWarning
+from sklearn.frozen import FrozenEstimator
 from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
     NullspaceComponentRegressor,
     RBFFeatures,
     TaskConstraintEstimator,
+    TwoStepNullspaceLearner,
 )
 from sklearn_nullspace.datasets import (
     LWR_DEFAULT_POSTURE,
     make_kuka_lwr,
     random_task_frames,
 )
-from sklearn_nullspace.metrics import subspace_error
+from sklearn_nullspace.metrics import constrained_policy_error, subspace_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import commit_line, source_stamp  # noqa: E402
@@ -134,7 +141,7 @@ def run_config(seed, max_angle, n_trajectories):
     V = step1.predict(X, groups=g)
     rows = []
 
-    def record(name, N_hat, seconds, chosen):
+    def record(name, N_hat, seconds, chosen, **extra):
         for space in TASK_SPACES:
             m = gt == space
             rows.append(
@@ -145,6 +152,7 @@ def run_config(seed, max_angle, n_trajectories):
                     subspace_error=subspace_error(data.N[test][m], N_hat[m]),
                     n_constraints=chosen.get(space, 3),
                     seconds=seconds,
+                    **extra,
                 )
             )
 
@@ -170,8 +178,27 @@ def run_config(seed, max_angle, n_trajectories):
         )
         seconds = time.perf_counter() - start
         chosen = dict(zip(est.groups_, est.n_constraints_.tolist(), strict=True))
-        record(name, est.predict_projection(Xt, gt), seconds, chosen)
+        extra = {}
+        if name == "joint, auto":
+            extra = policy_errors(step1, est, X, U, g, Xt, data.pi[test], data.N[test])
+        record(name, est.predict_projection(Xt, gt), seconds, chosen, **extra)
     return rows
+
+
+def policy_errors(step1, constraint, X, U, g, Xt, pi_t, N_t):
+    """nCPE of the two-step learner with and without the learnt constraint."""
+    out = {}
+    for key, c in (("nCPE_constraint", constraint), ("nCPE_plain", None)):
+        learner = TwoStepNullspaceLearner(
+            FrozenEstimator(step1),
+            ConstraintConsistentPolicy(model="local_linear", sigma2=0.25),
+            constraint=None if c is None else FrozenEstimator(c),
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            learner.fit(X, U, g)
+        out[key] = constrained_policy_error(pi_t, learner.predict(Xt), N_t)
+    return out
 
 
 def write_markdown(frame, path, *, max_angle, n_trajectories, wall):
@@ -220,12 +247,26 @@ def write_markdown(frame, path, *, max_angle, n_trajectories, wall):
             f"| {name} | " + " | ".join(f"{row[s]:.1e}" for s in TASK_SPACES) + " |"
         )
     auto = frame[frame.alternative == "joint, auto"]
+    per = auto.groupby("config")[["nCPE_constraint", "nCPE_plain"]].first()
     lines += [
         "",
         f"`joint, auto` chose 3 constraints in {int((auto.n_constraints == 3).sum())} "
         f"of {len(auto)} task spaces.",
         "",
+        "## The two-step learner's policy on held-out trajectories (nCPE)",
+        "",
+        "| learner | median | 90th pct | max |",
+        "|---|---|---|---|",
     ]
+    for key, label in (
+        ("nCPE_constraint", "with the learnt constraint (`joint, auto`)"),
+        ("nCPE_plain", "without a constraint"),
+    ):
+        v = per[key]
+        lines.append(
+            f"| {label} | {v.median():.2e} | {v.quantile(0.9):.2e} | {v.max():.2e} |"
+        )
+    lines.append("")
     path.write_text("\n".join(lines))
 
 
