@@ -35,6 +35,7 @@ analytic derivative of the projector (``dP y = N dA^T G^-1 A y + A^+ dA N y``),
 with robust reweighting against tracking glitches.
 """
 
+import itertools
 import numbers
 
 import numpy as np
@@ -175,9 +176,13 @@ class TaskConstraintEstimator(BaseEstimator):
         depend on that scaling. Must be picklable for the fitted estimator to
         be saved (a module-level function, or a plant's bound method). None
         means the identity: ``A`` a combination of the ``d`` coordinates.
-    model : {"auto", "constant", "state_dependent"}, default="auto"
+    model : {"auto", "constant", "selection", "state_dependent"}, default="auto"
         ``"constant"``: ``Lambda`` constant per group (``A`` still depends on
-        the state through ``candidate_rows``). ``"state_dependent"``:
+        the state through ``candidate_rows``). ``"selection"``: ``Lambda``
+        selects ``c`` of the candidate rows (a task on some of the robot's
+        base-frame coordinates), the subset with the least objective among
+        all of them (plain least squares, no iterations); it cannot express
+        a tilted task frame (``docs/constraints.md``). ``"state_dependent"``:
         ``Lambda(x)`` a smooth function of the state (normalised RBFs,
         ``state_basis``), for a constraint that changes with the state and
         has no candidate rows, such as the normal of a curved surface
@@ -270,7 +275,7 @@ class TaskConstraintEstimator(BaseEstimator):
 
     _parameter_constraints = {
         "candidate_rows": [callable, None],
-        "model": [StrOptions({"auto", "constant", "state_dependent"})],
+        "model": [StrOptions({"auto", "constant", "selection", "state_dependent"})],
         "n_constraints": [
             StrOptions({"auto"}),
             Interval(numbers.Integral, 1, None, closed="left"),
@@ -425,10 +430,16 @@ class TaskConstraintEstimator(BaseEstimator):
             # the motion, so the only constraint consistent with it is none.
             empty = np.zeros((psi.shape[1], 0, r))
             return 0, np.array([]), empty, scale, state_basis, 0.0, 0
+        if self.n_constraints != "auto" and self.n_constraints > c_max:
+            raise ValueError(
+                f"n_constraints={self.n_constraints} is more than the {c_max} "
+                f"rows a constraint can have here (min(r, d - 1) with r = {r} "
+                f"candidate rows and d = {d})."
+            )
         sizes = (
             range(1, c_max + 1)
             if self.n_constraints == "auto"
-            else [min(self.n_constraints, c_max)]
+            else [self.n_constraints]
         )
         if self.n_constraints == "auto":
             # The joint fits of the scan are plain least squares (a third of
@@ -461,7 +472,12 @@ class TaskConstraintEstimator(BaseEstimator):
     def _group_index(self, X, groups):
         check_is_fitted(self)
         X = np.asarray(validate_states(self, X), dtype=np.float64)
-        if groups is None and len(self.groups_) == 1:
+        if groups is None:
+            if len(self.groups_) > 1:
+                raise ValueError(
+                    "groups is required: the constraints were learnt for groups "
+                    f"{self.groups_.tolist()}; say which one each row is in."
+                )
             groups = np.full(len(X), self.groups_[0], dtype=self.groups_.dtype)
         groups = check_groups(groups, len(X))
         check_known_groups(groups, self.groups_)
@@ -592,6 +608,8 @@ class _GroupFit:
 
     def fit(self, c, loss):
         """``(theta, objective relative to its scale, iterations)`` with ``c`` rows."""
+        if self.est.model == "selection":
+            return self._fit_selection(c)
         theta0 = self._start(c)
         theta, W = theta0, None
         rounds = _ROBUST_ROUNDS if loss == "robust" else 1
@@ -616,6 +634,22 @@ class _GroupFit:
         else:
             scale = self.reference
         return self._normalise(theta), value / scale, n_iter
+
+    def _fit_selection(self, c):
+        """The best selection of ``c`` candidate rows (all subsets tried)."""
+        r = self.model.Phi.shape[1]
+        best_theta, best_value = None, np.inf
+        for subset in itertools.combinations(range(r), c):
+            theta = np.eye(r)[list(subset)][None]
+            if self.U is None:
+                Py = self.Y - np.einsum("nij,nj->ni", self._projector(theta), self.Y)
+                value = float(np.sum(self.w * np.sum(Py**2, axis=1)))
+            else:
+                value = self._joint_value(theta, None)
+            if value < best_value:
+                best_theta, best_value = theta, value
+        scale = self.energy if self.U is None else self.reference
+        return best_theta, best_value / scale, 0
 
     def _robust(self, resid):
         """Biweights of residuals (n, d), relative to their median norm."""

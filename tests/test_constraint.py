@@ -178,6 +178,27 @@ def test_jacobian_rows_recover_exact_nullspace(tilted, n_constraints):
     assert est.score(tilted.X, tilted.ns, tilted.groups) == pytest.approx(1.0, abs=1e-9)
 
 
+@pytest.mark.parametrize("with_actions", [False, True])
+def test_selection_finds_base_frame_rows_but_not_a_tilted_frame(tilted, with_actions):
+    base = make_kuka_lwr(n_trajectories=10, n_steps=20, random_state=1)
+    for data, exact in ((base, True), (tilted, False)):
+        y = data.ns + 0.05 * data.ts  # tilted into the task space
+        actions = {"actions": data.U} if with_actions else {}
+        # with actions: the size given and a linear policy model (speed)
+        kwargs = dict(n_constraints=3, basis=LinearFeatures()) if with_actions else {}
+        est = TaskConstraintEstimator(
+            data.plant.jacobian, model="selection", random_state=0, **kwargs
+        ).fit(data.X, y, groups=data.groups, **actions)
+        assert np.all(est.n_iter_ == 0)  # subsets are tried, not iterated
+        N_hat = est.predict_projection(data.X, data.groups)
+        if exact:
+            assert_array_equal(est.n_constraints_, 3)
+            assert subspace_error(data.N, N_hat) < 1e-20
+        else:  # no subset of the base-frame rows spans the tilted rows
+            m = data.groups == "xy_thetax"
+            assert subspace_error(data.N[m], N_hat[m]) > 0.05
+
+
 def test_joint_fit_with_actions_survives_tilted_motions(tilted):
     # step 1's typical error: part of the task motion leaks into y
     y = tilted.ns + 0.05 * tilted.ts
@@ -334,8 +355,10 @@ def test_unseen_group_and_zero_motion_raise():
             method(X[:3], ["a", "c", "b"])
     with pytest.raises(ValueError, match="'c'"):
         est.score(X[:3], Y[:3], ["a", "c", "b"])
-    with pytest.raises(ValueError, match="group"):  # two groups: say which
+    with pytest.raises(ValueError, match="groups is required"):  # say which
         est.predict_projection(X[:3])
+    with pytest.raises(ValueError, match="n_constraints=3 is more than the 2"):
+        TaskConstraintEstimator(n_constraints=3).fit(X, Y)
     Y0 = Y.copy()
     Y0[groups == "b"] = 0.0
     with pytest.raises(ValueError, match="zero"):
