@@ -217,3 +217,22 @@ def test_bench_threads_smoke(tmp_path):
     text = (tmp_path / "threads.md").read_text()
     _assert_stamped(before, bench, text)
     assert "## Cost of one thread" in text
+
+
+def test_bench_constraint_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_constraint.py")
+    before = bench.source_stamp()
+    bench.main(
+        ["--n-configs", "1", "--n-trajectories", "30", "--n-jobs", "1"]
+        + ["--out-dir", str(tmp_path)]
+    )
+    csv = tmp_path / "constraint_alternatives.csv"
+    frame = pd.read_csv(csv)
+    assert set(frame.alternative) == set(bench.ALTERNATIVES)
+    assert len(frame) == len(bench.ALTERNATIVES) * len(bench.TASK_SPACES)
+    assert np.isfinite(frame.subspace_error).all()
+    auto = frame[frame.alternative == "joint, auto"]
+    assert np.isfinite(auto[["nCPE_constraint", "nCPE_plain"]]).all().all()
+    text = (tmp_path / "constraint_alternatives.md").read_text()
+    _assert_stamped(before, bench, text, [csv])
+    assert "## The two-step learner's policy" in text
