@@ -28,7 +28,7 @@ Two objectives, by what the data hold:
   ``sum_n ||N_n (u_n - W f(x_n))||^2``. This uses the large task motion
   instead of step 1's small errors out of the nullspace, which is what makes
   it robust where ``y`` is tilted a few degrees into the task space (the
-  7-DOF arm, ``docs/method.md``).
+  7-DOF arm, ``docs/constraints.md``).
 
 Both are solved by Levenberg-Marquardt on ``Theta`` (and ``W``) with the
 analytic derivative of the projector (``dP y = N dA^T G^-1 A y + A^+ dA N y``),
@@ -59,8 +59,9 @@ __all__ = ["TaskConstraintEstimator"]
 
 # Robust reweighting (Tukey's biweight): residual norms beyond this multiple
 # of their median get no weight (about 4.7 standard deviations for Gaussian
-# errors along one row, so ordinary noise keeps nearly full weight; Cauchy
-# weights at 3x the median biased the surface normals by 2-3 degrees).
+# errors along one row), so ordinary noise keeps nearly full weight. Weights
+# that fall off sooner (Cauchy at 3x the median) tilted the learnt surface
+# normals towards the noise.
 _BIWEIGHT_CUTOFF = 7.0
 _ROBUST_ROUNDS = 3
 # Fewest samples of the joint fits that choose the number of constraints.
