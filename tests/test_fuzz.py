@@ -27,6 +27,7 @@ from sklearn_nullspace import (
     LocalLinearRegressor,
     NullspaceComponentRegressor,
     RBFFeatures,
+    TaskConstraintEstimator,
     TwoStepNullspaceLearner,
     metrics,
 )
@@ -140,14 +141,35 @@ ESTIMATORS = {
     "two_step": lambda: TwoStepNullspaceLearner(
         _step1(), ConstraintConsistentPolicy(RBFFeatures(4, random_state=0))
     ),
+    "two_step_constraint": lambda: TwoStepNullspaceLearner(
+        _step1(),
+        ConstraintConsistentPolicy(RBFFeatures(4, random_state=0)),
+        constraint=_constraint().set_params(loss="squared"),  # one round: time
+    ),
 }
-GROUPED = {"step1", "step1_local", "two_step"}
+GROUPED = {"step1", "step1_local", "two_step", "two_step_constraint"}
+
+
+def _constraint():
+    return TaskConstraintEstimator(
+        basis=RBFFeatures(3, random_state=0), max_iter=10, random_state=0
+    )
+
+
+# The two-step learner with a constraint fits two models more per example;
+# fewer examples keep the module's time.
+_EXAMPLES = {"two_step_constraint": 35}
 
 
 @pytest.mark.parametrize("name", list(ESTIMATORS))
-@settings(FUZZ, max_examples=100)
-@given(data=demonstrations(), extra=st.data())
-def test_estimators_fail_clearly_or_give_finite_output(name, data, extra):
+def test_estimators_fail_clearly_or_give_finite_output(name):
+    run = settings(FUZZ, max_examples=_EXAMPLES.get(name, 100))(
+        given(data=demonstrations(), extra=st.data())(_fuzz_estimator)
+    )
+    run(name=name)
+
+
+def _fuzz_estimator(name, data, extra):
     X, U, groups = data
     est = ESTIMATORS[name]()
     grouped = name in GROUPED
@@ -169,9 +191,31 @@ def test_estimators_fail_clearly_or_give_finite_output(name, data, extra):
     predict_kw = {"groups": gq} if name.startswith("step1") else {}
     _contract(lambda: est.predict(Xq, **predict_kw))
     _contract(lambda: est.score(Xq, Uq, **qkw))
-    if name == "two_step":
+    if name.startswith("two_step"):
         _contract(lambda: est.predict_nullspace(Xq, groups=gq))
         _contract(lambda: est.decompose(Xq, Uq, groups=gq))
+    if name == "two_step_constraint":
+        _contract(lambda: est.predict_projection(Xq, groups=gq))
+
+
+@settings(FUZZ, max_examples=80)
+@given(data=demonstrations(), extra=st.data())
+def test_constraint_estimator_fails_clearly_or_gives_finite_output(data, extra):
+    X, U, groups = data
+    est = _constraint()
+    actions = {"actions": U * 2.0} if extra.draw(st.booleans()) else {}
+    if _contract(lambda: est.fit(X, U, groups=groups, **actions)) is None:
+        return
+    n = extra.draw(st.integers(1, 10))
+    rng = np.random.default_rng(extra.draw(st.integers(0, 2**16)))
+    rows = rng.integers(0, len(X), size=n)
+    Xq = X[rows] + rng.normal(scale=0.3, size=(n, X.shape[1]))
+    if extra.draw(st.booleans()):
+        Xq[extra.draw(st.integers(0, n - 1)), 0] = extra.draw(VALUES)
+    gq = np.resize(est.groups_, n)
+    _contract(lambda: est.predict_constraint(Xq, groups=gq))
+    _contract(lambda: est.predict_projection(Xq, groups=gq))
+    _contract(lambda: est.score(Xq, U[rows], groups=gq))
 
 
 @pytest.mark.parametrize("features", [RBFFeatures, LinearFeatures])
