@@ -107,7 +107,6 @@ import warnings
 import numpy as np
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
-from sklearn.frozen import FrozenEstimator
 from sklearn.model_selection import GroupShuffleSplit
 
 from paper._common import (
@@ -126,14 +125,12 @@ from sklearn_nullspace import (
     LocalLinearRegressor,
     NullspaceComponentRegressor,
     RBFFeatures,
-    TaskConstraintEstimator,
     TwoStepNullspaceLearner,
 )
 from sklearn_nullspace.datasets import LWR_DEFAULT_POSTURE, make_kuka_lwr
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
-    subspace_error,
     unconstrained_policy_error,
 )
 
@@ -187,8 +184,6 @@ SPACE_NAMES = {
 METHOD_NAMES = {
     "direct": "Direct",
     "novel": "Novel (ours)",
-    "learnt": "Novel + learnt constraint (ours)",
-    "true_projections": "Step 2 with the true N (reference)",
 }
 SIGMA2 = 0.25  # the paper's receptive-field variance
 ALPHA = 0.015  # policy gain: see the module docstring
@@ -383,40 +378,6 @@ def evaluate_trial(
         row.update({f"n_iter_{g}": int(it), f"converged_{g}": bool(ok)})
     rows.append(row)
 
-    # The same step 1 (frozen: not refitted), then each task space's
-    # constraint learnt with the Jacobian as candidate rows and step 2 with
-    # the learnt projections. E_ns is that of what step 2 gets, N_hat u.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        start = time.perf_counter()
-        constrained = TwoStepNullspaceLearner(
-            FrozenEstimator(step1),
-            clone(learner.policy),
-            constraint=TaskConstraintEstimator(data.plant.jacobian, random_state=seed),
-        ).fit(X, U, groups)
-        extra = time.perf_counter() - start
-    ns_given = constrained.decompose(Xt, data.U[test], gt)[1]
-    row = scores(
-        dict(base, method="learnt", anchor=anchor), ns_given, constrained.predict(Xt)
-    )
-    est = constrained.constraint_
-    N_hat = est.predict_projection(Xt, gt)
-    for g, space in enumerate(est.groups_):
-        m = gt == space
-        row[f"subspace_{space}"] = subspace_error(N_t[m], N_hat[m])
-        row[f"n_constraints_{space}"] = int(est.n_constraints_[g])
-        row[f"fallback_{space}"] = bool(constrained.constraint_fallback_[g])
-    rows.append(dict(row, fit_seconds=seconds + extra))
-
-    # Reference: the same step 2 fitted on the actions with the true N.
-    start = time.perf_counter()
-    oracle = clone(learner.policy).fit(X, U, projections=data.N[train])
-    seconds = time.perf_counter() - start
-    ns_true_given = np.einsum("nij,nj->ni", N_t, data.U[test])
-    row = scores(
-        dict(base, method="true_projections"), ns_true_given, oracle.predict(Xt)
-    )
-    rows.append(dict(row, fit_seconds=seconds))
     return rows
 
 
@@ -537,10 +498,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     misses = []
     for p in policies:
         for space in TASK_SPACES:
-            for method in ("novel", "learnt", "direct"):
+            for method in ("novel", "direct"):
                 v = _values(rows, p, method, f"E_ns_{space}")
-                if v.size == 0:
-                    continue
                 paper = PAPER_TABLE_VI.get(p, {}).get(space, {}).get(method)
                 lines.append(
                     f"| p={p} | {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | "
