@@ -6,7 +6,9 @@ import warnings
 
 import numpy as np
 from scipy.sparse import issparse
+from sklearn import get_config
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
+from sklearn.pipeline import Pipeline
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval
 from sklearn.utils.validation import check_is_fitted, validate_data
@@ -77,7 +79,8 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         than a tenth of the unconstrained fit's residual,
         ``constraint_.objective_``, or no constraint was found) keeps step
         1's components, with a ``UserWarning`` (``constraint_fallback_``).
-        Needs a ``policy`` whose ``fit`` takes ``projections``.
+        Needs a ``policy`` whose ``fit`` takes ``projections``, or a
+        ``Pipeline`` ending in one.
 
     Attributes
     ----------
@@ -267,11 +270,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
 
     def _fit_with_constraint(self, policy, X, U, V, groups, sample_weight):
         """Step 2 with learnt projections (rows of fallback groups: step 1's)."""
-        if "projections" not in inspect.signature(policy.fit).parameters:
-            raise ValueError(
-                f"constraint needs a policy whose fit takes projections; "
-                f"{type(policy).__name__}.fit does not."
-            )
+        fit_key = _projections_key(policy)
         n = len(X)
         U = U.reshape(n, -1)
         V0 = V[:n].reshape(n, -1)
@@ -296,13 +295,10 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             parts_P.append(dirs[:, :, None] * dirs[:, None, :])
             if w is not None:
                 parts_w.append(w[~learnt][keep])
-        weighted = {} if w is None else {"sample_weight": np.concatenate(parts_w)}
-        return policy.fit(
-            np.concatenate(parts_X),
-            np.concatenate(parts_Y),
-            projections=np.concatenate(parts_P),
-            **weighted,
-        )
+        params = {fit_key("projections"): np.concatenate(parts_P)}
+        if w is not None:
+            params[fit_key("sample_weight")] = np.concatenate(parts_w)
+        return policy.fit(np.concatenate(parts_X), np.concatenate(parts_Y), **params)
 
     def _learnt(self, groups):
         """Rows whose group uses its learnt constraint."""
@@ -552,6 +548,27 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.regressor_tags.poor_score = True  # score() is consistency, not R^2
         return tags
+
+
+def _projections_key(policy):
+    """How ``policy.fit`` takes ``projections``: a function of the name.
+
+    A policy whose ``fit`` takes them by name gets them so; a ``Pipeline``
+    ending in one gets them by metadata routing when it is on, else as
+    ``<last step>__projections`` (scikit-learn's step parameters).
+    """
+    if "projections" in inspect.signature(policy.fit).parameters:
+        return lambda name: name
+    if isinstance(policy, Pipeline):
+        name, last = policy.steps[-1]
+        if "projections" in inspect.signature(last.fit).parameters:
+            if get_config()["enable_metadata_routing"]:
+                return lambda param: param
+            return lambda param: f"{name}__{param}"
+    raise ValueError(
+        "constraint needs a policy whose fit takes projections (or a Pipeline "
+        f"ending in one); {type(policy).__name__}.fit does not."
+    )
 
 
 def select_policy_alpha(policy, X, U, V, groups, alphas, sample_weight=None):

@@ -11,9 +11,12 @@ import pickle
 
 import numpy as np
 import pytest
+import sklearn
 from conftest import make_attractor_demos
 from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.neighbors import KNeighborsRegressor
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import StandardScaler
 
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
@@ -517,3 +520,24 @@ def test_two_step_constraint_argument_errors():
     N_hat = learner.predict_projection(d["X"], d["groups"])
     assert subspace_error(d["N"], N_hat) < 1e-8  # the policy model's ridge
     assert constrained_policy_error(d["pi"], learner.predict(d["X"]), d["N"]) < 1e-8
+
+
+@pytest.mark.parametrize("routing", [False, True])
+def test_two_step_constraint_takes_a_pipeline_policy(routing):
+    d = make_attractor_demos(n_traj=4, n_steps=8)
+    step1 = NullspaceComponentRegressor(LinearFeatures(), random_state=0)
+    constraint = TaskConstraintEstimator(n_constraints=1, basis=LinearFeatures())
+    plain = TwoStepNullspaceLearner(
+        step1,
+        ConstraintConsistentPolicy(LinearFeatures(), alpha=0.0),
+        constraint=constraint,
+    ).fit(d["X"], d["U"], d["groups"])
+    pipe = make_pipeline(
+        StandardScaler(), ConstraintConsistentPolicy(LinearFeatures(), alpha=0.0)
+    )
+    with sklearn.config_context(enable_metadata_routing=routing):
+        piped = TwoStepNullspaceLearner(step1, pipe, constraint=constraint).fit(
+            d["X"], d["U"], d["groups"]
+        )
+    # a linear policy is the same function of scaled states
+    assert_allclose(piped.predict(d["X"]), plain.predict(d["X"]), atol=1e-8)
