@@ -198,6 +198,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         check_scale(X, "X")
         check_scale(Y, "y")
         groups = check_groups(groups, len(X))
+        # A refit without a constraint must not keep an earlier fit's.
+        for name in ("constraint_", "constraint_removed_", "constraint_fallback_"):
+            self.__dict__.pop(name, None)
         weighted = {} if sample_weight is None else {"sample_weight": sample_weight}
         self.nullspace_fits_ = [
             step1.fit(X, Y, groups=groups, **weighted)
@@ -239,8 +242,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
     def _fit_constraints(self, X, U, V, groups, sample_weight):
         """Fit ``constraint`` and decide, per group, whether to use it.
 
-        Returns the projections (n, d, d) and a per-sample mask of the rows
-        whose group uses its learnt constraint.
+        Returns the fitted estimator, its projections (n, d, d), the fraction
+        of each group's component energy they remove, and which groups fall
+        back to step 1's components.
         """
         weighted = {} if sample_weight is None else {"sample_weight": sample_weight}
         est = clone(self.constraint).fit(X, V, groups=groups, actions=U, **weighted)

@@ -541,3 +541,21 @@ def test_two_step_constraint_takes_a_pipeline_policy(routing):
         )
     # a linear policy is the same function of scaled states
     assert_allclose(piped.predict(d["X"]), plain.predict(d["X"]), atol=1e-8)
+
+
+def test_refit_without_constraint_forgets_the_learnt_one():
+    d = make_attractor_demos(n_traj=4, n_steps=8)
+    learner = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(LinearFeatures(), random_state=0),
+        ConstraintConsistentPolicy(LinearFeatures()),
+        constraint=TaskConstraintEstimator(n_constraints=1, basis=LinearFeatures()),
+    ).fit(d["X"], d["U"], d["groups"])
+    assert hasattr(learner, "constraint_")
+    learner.set_params(constraint=None).fit(d["X"], d["U"], d["groups"])
+    assert not hasattr(learner, "constraint_")
+    assert_allclose(
+        learner.predict_nullspace(d["X"], d["groups"]),
+        learner.nullspace_.predict(d["X"], groups=d["groups"]),
+    )
+    with pytest.raises(ValueError, match="fitted with constraint"):
+        learner.predict_projection(d["X"], d["groups"])
