@@ -594,7 +594,7 @@ class _GroupFit:
             )
         if U is not None:
             # The unconstrained fit's residual: the scale of the joint objective.
-            self.reference = self._joint_value(None, np.ones(len(U), bool))
+            self.reference = self._joint_value(None)
 
     def subset(self, rows):
         """The same fits on the samples ``rows`` only."""
@@ -646,7 +646,7 @@ class _GroupFit:
                 Py = self.Y - np.einsum("nij,nj->ni", self._projector(theta), self.Y)
                 value = float(np.sum(self.w * np.sum(Py**2, axis=1)))
             else:
-                value = self._joint_value(theta, None)
+                value = self._joint_value(theta)
             if value < best_value:
                 best_theta, best_value = theta, value
         scale = self.energy if self.U is None else self.reference
@@ -710,7 +710,7 @@ class _GroupFit:
         )
         return params.reshape(shape), value, n_iter
 
-    def _joint_value(self, theta, keep):
+    def _joint_value(self, theta):
         """Residual of the joint fit's policy model solved for fixed ``theta``."""
         n, d = self.U.shape
         N = (

@@ -27,8 +27,9 @@ from sklearn_nullspace.metrics import total_variance
 __all__ = ["TwoStepNullspaceLearner", "select_policy_alpha"]
 
 # A learnt constraint whose joint fit leaves more than this fraction of the
-# unconstrained fit's residual does not explain the actions (the 7-DOF arm's
-# right constraints leave less than 1 %: benchmarks/results/constraint_*).
+# unconstrained fit's residual does not explain the actions (right ones leave
+# orders of magnitude less: tests/test_constraint.py checks < 1e-3 on a
+# tilted 7-DOF arm).
 _MAX_UNEXPLAINED = 0.1
 
 
@@ -334,9 +335,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
                 "predict_projection needs a learner fitted with constraint."
             )
         X = validate_states(self, X)
-        if groups is None and len(self.groups_) == 1:
-            groups = np.full(len(X), self.groups_[0], dtype=self.groups_.dtype)
-        groups = check_groups(groups, len(X))
+        groups = self._groups_or_single(groups, len(X))
         rejected = np.intersect1d(
             np.unique(groups), self.constraint_.groups_[self.constraint_fallback_]
         )
@@ -400,17 +399,30 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         check_is_fitted(self)
         X = validate_states(self, X)
         ns = self.nullspace_.predict(X, groups=groups)
+        # Groups with a learnt constraint: the learnt policy under it, N_hat pi.
+        flat = self._project_learnt(
+            X,
+            groups,
+            ns.reshape(len(X), -1),
+            lambda rows: np.asarray(self.policy_.predict(X[rows])).reshape(
+                rows.sum(), -1
+            ),
+        )
+        return flat.reshape(ns.shape)
+
+    def _project_learnt(self, X, groups, ns, values):
+        """``ns`` (n, d) with the rows of learnt groups set to ``N_hat values``.
+
+        ``values(rows)`` gives the vectors of the rows in the boolean mask
+        ``rows``, computed only where a group has a learnt constraint.
+        """
         if getattr(self, "constraint_", None) is None:
             return ns
-        # Groups with a learnt constraint: the learnt policy under it, N_hat pi.
         g = self._groups_or_single(groups, len(X))
         learnt = self._learnt(g)
         if learnt.any():
-            ns2 = ns.reshape(len(X), -1)
             N = self.constraint_.predict_projection(X[learnt], g[learnt])
-            pi = np.asarray(self.policy_.predict(X[learnt])).reshape(learnt.sum(), -1)
-            ns2[learnt] = np.einsum("nij,nj->ni", N, pi)
-            ns = ns2.reshape(ns.shape)
+            ns[learnt] = np.einsum("nij,nj->ni", N, values(learnt))
         return ns
 
     def _groups_or_single(self, groups, n):
@@ -440,17 +452,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             constraint (exact when the constraint is), step 1's component
             otherwise.
         """
-        ns = self.predict_nullspace(X, groups)
-        Y = check_targets(Y, len(ns), ns.reshape(len(ns), -1).shape[1], name="Y")
-        if getattr(self, "constraint_", None) is not None:
-            X = validate_states(self, X)
-            g = self._groups_or_single(groups, len(X))
-            learnt = self._learnt(g)
-            if learnt.any():
-                ns2 = ns.reshape(len(X), -1)
-                N = self.constraint_.predict_projection(X[learnt], g[learnt])
-                ns2[learnt] = np.einsum("nij,nj->ni", N, Y[learnt])
-                ns = ns2.reshape(ns.shape)
+        check_is_fitted(self)
+        X = validate_states(self, X)
+        ns = self.nullspace_.predict(X, groups=groups)
+        flat = ns.reshape(len(X), -1)
+        Y = check_targets(Y, len(X), flat.shape[1], name="Y")
+        ns = self._project_learnt(X, groups, flat, lambda rows: Y[rows]).reshape(
+            ns.shape
+        )
         return Y.reshape(ns.shape) - ns, ns
 
     @single_threaded_method

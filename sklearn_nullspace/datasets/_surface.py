@@ -571,19 +571,15 @@ def make_surface_drawing(
 
     Defaults. 100 samples per circle (a 50 Hz tracker, 2 s circles) make
     steps of 6 % of the radius, and the 1 % position noise then gives
-    velocity noise of 22 % of the speed per coordinate. The constraint stays
-    learnable: measured over 20 seeds, the smallest-eigenvalue eigenvector
-    of ``sum u u^T`` over the glitch-free samples of a default plane data
-    set is 0.2 degrees off the normal on average (0.9 degrees from a single
-    trajectory). On the sphere, from the 50 nearest glitch-free samples it
-    is 4.4 degrees (median 2.8) off the local normal, 3.1 without noise
-    (the normal turns within a neighbourhood). Every circle on a sphere lies
-    in a plane, so circles about one point (``center_spread=0``) are also
-    explained by that plane: the local estimate then finds the circle's
-    plane, 18 degrees off the normal even without noise.
+    velocity noise of about a fifth of the speed per coordinate (the ratio
+    of ``sqrt(2) noise`` to the step): noisy, as tracked fingertips are, but
+    the normal is still learnt to a fraction of a degree on the plane
+    (``examples/plot_surface_constraint.py`` prints the angles). Every circle
+    on a sphere lies in a plane, so circles about one point
+    (``center_spread=0``) are also explained by that plane, and a local
+    estimate finds the circle's plane instead of the surface;
     ``center_spread`` removes that ambiguity. Glitches are gross outliers
-    (their velocities are about 50 times the speed): with them an unweighted
-    estimate over the plane data set is tens of degrees off, so remove them
+    (their velocities are tens of times the speed): remove them
     (``glitch``) or use a robust method.
 
     :func:`~sklearn_nullspace.control.rollout` runs any policy on the
