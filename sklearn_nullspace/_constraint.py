@@ -45,6 +45,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted
 
 from sklearn_nullspace._basis import RBFFeatures
+from sklearn_nullspace._lm import pack_symmetric, packed_kron_gram
 from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
     check_groups,
@@ -579,7 +580,7 @@ class _GroupFit:
     def __init__(self, model, Y, U, F, w, est):
         self.model, self.Y, self.U, self.F, self.w = model, Y, U, F, w
         self.est = est
-        self._FF = None  # rows f f^T of the policy features, made once
+        self._FF = None  # packed f f^T of the policy features, made once
         Phi_y = np.einsum("nrd,nd->nr", model.Phi, Y)
         # The start: directions only, so that no sample (a tracking glitch,
         # say) weighs more than one.
@@ -724,12 +725,11 @@ class _GroupFit:
         return float(np.sum(self.w * np.sum(rho**2, axis=1)))
 
     def _policy_gram(self, N, weights):
-        n, d = self.U.shape
-        m = self.F.shape[1]
+        """``sum_n w_n kron(N_n, f_n f_n^T)``, the policy block of the gram."""
         if self._FF is None:
-            self._FF = (self.F[:, :, None] * self.F[:, None, :]).reshape(n, m * m)
-        H = (N.reshape(n, d * d) * weights[:, None]).T @ self._FF
-        return H.reshape(d, d, m, m).transpose(0, 2, 1, 3).reshape(d * m, d * m)
+            ia, ja = np.triu_indices(self.F.shape[1])
+            self._FF = self.F[:, ia] * self.F[:, ja]
+        return packed_kron_gram(pack_symmetric(N), self.F, weights, F_packed=self._FF)
 
     def _solve_policy(self, N, weights):
         d, m = self.U.shape[1], self.F.shape[1]

@@ -92,6 +92,58 @@ def khatri_rao_gram(G, F, weights=None, *, chunk_size=CHUNK_SIZE, upper_only=Fal
     return gram + np.triu(gram, 1).T
 
 
+def pack_symmetric(M):
+    """Upper triangles, diagonal included, of symmetric ``M`` (n, d, d)."""
+    iu, ju = np.triu_indices(M.shape[-1])
+    return M[:, iu, ju]
+
+
+def packed_kron_gram(M_packed, F, weights=None, F_packed=None):
+    """Return ``sum_n w_n kron(M_n, f_n f_n^T)`` for symmetric ``M_n``.
+
+    Both factors are symmetric, so only their upper triangles are multiplied:
+    one (d(d+1)/2, m(m+1)/2) product over samples, a third of the flops and
+    memory of the full (d^2, m^2) one, then unpacked.
+
+    Parameters
+    ----------
+    M_packed : ndarray of shape (n_samples, d * (d + 1) / 2)
+        :func:`pack_symmetric` of the per-sample ``M_n``.
+    F : ndarray of shape (n_samples, m)
+        Per-sample features ``f_n``.
+    weights : ndarray of shape (n_samples,), default=None
+        Sample weights ``w_n``; ``None`` means all ones.
+    F_packed : ndarray of shape (n_samples, m * (m + 1) / 2), default=None
+        :func:`pack_symmetric` of ``f_n f_n^T`` if already made (a caller
+        that needs the gram of the same features many times).
+
+    Returns
+    -------
+    gram : ndarray of shape (d * m, d * m)
+        Row and column ``(i, a)`` at ``i * m + a``, the ordering of
+        ``coef.reshape(d, m)``.
+    """
+    m = F.shape[1]
+    d = int(round((np.sqrt(8 * M_packed.shape[1] + 1) - 1) / 2))
+    if F_packed is None:
+        ia, ja = np.triu_indices(m)
+        F_packed = F[:, ia] * F[:, ja]
+    if weights is not None:
+        M_packed = M_packed * weights[:, None]
+    products = M_packed.T @ F_packed
+    rows, cols = _symmetric_index(d), _symmetric_index(m)
+    gram = products[rows[:, None, :, None], cols[None, :, None, :]]
+    return gram.reshape(d * m, d * m)
+
+
+def _symmetric_index(d):
+    """(d, d) positions of each entry of a symmetric matrix in its packed form."""
+    iu, ju = np.triu_indices(d)
+    index = np.empty((d, d), dtype=np.intp)
+    index[iu, ju] = index[ju, iu] = np.arange(len(iu))
+    return index
+
+
 def khatri_rao_rhs(G, F, r, weights=None):
     """Return ``J^T diag(w) r`` as a (d, m) array, ``J_n = kron(g_n, f_n)``."""
     wr = r if weights is None else weights * r

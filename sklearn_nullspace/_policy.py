@@ -54,9 +54,11 @@ from sklearn.utils.validation import (
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._lm import (
     CHUNK_SIZE,
+    _symmetric_index,
     khatri_rao_gram,
     khatri_rao_rhs,
     khatri_rao_rows,
+    pack_symmetric,
     triangular_factor,
 )
 from sklearn_nullspace._local import (
@@ -150,9 +152,6 @@ class _ConsistentFactor:
         rows=None,
     ):
         n, self.d = V.shape
-        if rows is not None and gram:
-            self._projected_gram(features, rows, weights, rcond)
-            return
         if rows is None:
             norms = np.linalg.norm(V, axis=1)
             directions = V / np.where(norms > 0, norms, 1.0)[:, None]
@@ -199,33 +198,24 @@ class _ConsistentFactor:
         self.m = Vt.shape[1] // self.d
         self.n_eff = n_eff
 
-    def _projected_gram(self, features, rows, weights, rcond):
-        """The gram path with projections: ``sum_n w_n kron(M_n, f_n f_n^T)``.
+    @classmethod
+    def from_gram(cls, gram, rhs, total, n_eff, d, rcond=1e-12):
+        """The factor of a problem given by its normal equations.
 
-        ``M_n = sum_i g_i g_i^T`` over sample ``n``'s rows (``N_n`` for a
-        projector): one ``d^2 x m^2`` product over samples instead of
-        ``rank(N_n)`` Khatri-Rao rows per sample, a quarter of the flops for
-        a 4-D nullspace.
+        ``gram`` (d m, d m) and ``rhs`` (d m,) as the gram path makes them,
+        ``total`` the weighted squared norm of the targets, ``n_eff`` GCV's
+        number of observations.
         """
-        t, owner, M, Ny = rows.t, rows.owner, rows.M, rows.My
-        F = np.asarray(features)
-        n, m = F.shape
-        d = self.d
-        w = np.ones(n) if weights is None else weights
-        FF = (F[:, :, None] * F[:, None, :]).reshape(n, m * m)
-        gram = ((M.reshape(n, d * d) * w[:, None]).T @ FF).reshape(d, d, m, m)
-        gram = gram.transpose(0, 2, 1, 3).reshape(d * m, d * m)
-        rhs = ((Ny * w[:, None]).T @ F).ravel()
+        factor = cls.__new__(cls)
         eig, vecs = np.linalg.eigh(gram)
         svals, Vt = np.sqrt(np.clip(eig, 0.0, None)), vecs.T
         proj = (Vt @ rhs) / np.where(svals > 0, svals, 1.0)
         rcond = max(rcond, 1e-7)
         keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
-        self.svals, self.proj, self.Vt = svals[keep], proj[keep], Vt[keep]
-        self.m = m
-        self.total = float(np.sum(w[owner] * t**2))
-        # GCV's n: every sample adds rank(N_n) observations (module notes).
-        self.n_eff = float(np.sum(w[owner]))
+        factor.svals, factor.proj, factor.Vt = svals[keep], proj[keep], Vt[keep]
+        factor.d, factor.m = d, len(rhs) // d
+        factor.total, factor.n_eff = float(total), float(n_eff)
+        return factor
 
     def solve(self, alpha):
         """Weights ``(d, m)`` and the penalty used (``"gcv"``: chosen here)."""
@@ -255,6 +245,12 @@ class _ProjectedRows:
         The sample of each row (non-decreasing).
     rank : ndarray of shape (n_samples,)
         Rows per sample, ``rank(N_n)``.
+    M : ndarray of shape (n_samples, d * (d + 1) / 2)
+        Per sample ``sum_i g_i g_i^T``, packed upper triangle.
+    My : ndarray of shape (n_samples, d)
+        Per sample ``M_n y_n``.
+    sq : ndarray of shape (n_samples,)
+        Per sample ``||N_n y_n||^2`` over the kept directions.
     """
 
     def __init__(self, N, Y):
@@ -266,11 +262,14 @@ class _ProjectedRows:
         self.owner = np.nonzero(kept)[0]
         self.t = np.einsum("ij,ij->i", self.G, Y[self.owner])
         self.rank = kept.sum(axis=1)
-        # Per sample: M = sum_i g_i g_i^T and M y (the local models' gram
-        # path), made once rather than per local model.
+        # Per sample: M = sum_i g_i g_i^T (packed: it is symmetric), M y and
+        # ||N y||^2 (the local models' gram path), made once rather than per
+        # local model; the last as a sum of squares, exact where N y = 0.
         G_full = rows * kept[:, :, None]
-        self.M = np.einsum("nki,nkj->nij", G_full, G_full)
-        self.My = np.einsum("nij,nj->ni", self.M, Y)
+        M = np.einsum("nki,nkj->nij", G_full, G_full)
+        self.M = pack_symmetric(M)
+        self.My = np.einsum("nij,nj->ni", M, Y)
+        self.sq = np.bincount(self.owner, weights=self.t**2, minlength=len(kept))
 
     def subset(self, mask):
         """The rows of the samples in the boolean ``mask``, renumbered."""
@@ -278,13 +277,68 @@ class _ProjectedRows:
         in_rows = mask[self.owner]
         sub.G, sub.t = self.G[in_rows], self.t[in_rows]
         sub.owner = (np.cumsum(mask) - 1)[self.owner[in_rows]]
-        sub.rank = self.rank[mask]
+        sub.rank, sub.sq = self.rank[mask], self.sq[mask]
         sub.M, sub.My = self.M[mask], self.My[mask]
         return sub
 
-    def sample_sq_norms(self):
-        """``||N_n y_n||^2`` per sample (over the kept directions)."""
-        return np.bincount(self.owner, weights=self.t**2, minlength=len(self.rank))
+
+class _DirectionRows:
+    """The per-sample terms of the default objective, as :class:`_ProjectedRows`.
+
+    One row per sample, the direction ``v_hat`` with target ``||v||``:
+    ``M = v_hat v_hat^T``, ``M v = v``, ``||v||^2`` and rank 1.
+    """
+
+    def __init__(self, V):
+        sq = np.einsum("ij,ij->i", V, V)
+        directions = V / np.sqrt(np.where(sq > 0, sq, 1.0))[:, None]
+        self.M = pack_symmetric(directions[:, :, None] * directions[:, None, :])
+        self.My, self.sq, self.rank = V, sq, np.ones(len(V))
+
+
+def _local_factors(X, centers, weights, rows, chunk_size=CHUNK_SIZE):
+    """Every local model's factor of the objective, in one pass.
+
+    Local model ``k`` needs ``sum_n W_nk kron(M_n, f f^T)`` with
+    ``f = (x_n - c_k, 1) = T_k (x_n, 1)``. Its moments about the origin,
+    ``sum_n W_nk kron(M_n, z z^T)`` with ``z = (x_n, 1)``, are one product of
+    the packed per-sample terms with the weight matrix ``W`` for all models
+    at once (a large BLAS product instead of one thin product per model,
+    each reading all the samples); ``kron(I, T_k)`` then moves each to its
+    centre. Weights at or below ``_MIN_WEIGHT`` count as zero, as in the
+    unprojected path.
+    """
+    n, p = X.shape
+    d = rows.My.shape[1]
+    m = p + 1
+    W = np.where(weights > _MIN_WEIGHT, weights, 0.0)
+    ia, ja = np.triu_indices(m)
+    moments = np.zeros((rows.M.shape[1] * len(ia), len(centers)))
+    cross = np.zeros((d * m, len(centers)))
+    for start in range(0, n, chunk_size):
+        stop = min(start + chunk_size, n)
+        z = with_bias(X[start:stop])
+        terms = rows.M[start:stop, :, None] * (z[:, ia] * z[:, ja])[:, None, :]
+        moments += terms.reshape(stop - start, -1).T @ W[start:stop]
+        terms = rows.My[start:stop, :, None] * z[:, None, :]
+        cross += terms.reshape(stop - start, -1).T @ W[start:stop]
+    totals, n_effs = rows.sq @ W, rows.rank @ W
+    # Entry ((i, a), (j, b)) of a gram is moment (pair(i, j), pair(a, b)).
+    entry = (
+        _symmetric_index(d)[:, None, :, None] * len(ia)
+        + _symmetric_index(m)[None, :, None, :]
+    ).reshape(d * m, d * m)
+    factors = []
+    for k, center in enumerate(centers):
+        shift = np.eye(m)
+        shift[:p, p] = -center
+        T = np.kron(np.eye(d), shift)
+        factors.append(
+            _ConsistentFactor.from_gram(
+                T @ moments[entry, k] @ T.T, T @ cross[:, k], totals[k], n_effs[k], d
+            )
+        )
+    return factors
 
 
 def _rows_of_samples(features, owner):
@@ -573,19 +627,9 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         else:
             centers = place_centers(X, self.sigma2)
             weights = receptive_weights(X, centers, self.sigma2) * w[:, None]
-            factors = []
-            for m, center in enumerate(centers):
-                keep = weights[:, m] > _MIN_WEIGHT
-                feats = with_bias(X[keep] - center)
-                factors.append(
-                    _ConsistentFactor(
-                        feats,
-                        V[keep],
-                        weights[keep, m],
-                        gram=True,
-                        rows=None if rows is None else rows.subset(keep),
-                    )
-                )
+            factors = _local_factors(
+                X, centers, weights, _DirectionRows(V) if rows is None else rows
+            )
             self.centers_ = centers
             path = []
             for k, alpha in enumerate(alphas):
@@ -612,7 +656,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
                 "nullspace direction to learn a policy from."
             )
         if self.weighting == "norm":
-            sq = rows.sample_sq_norms()
+            sq = rows.sq
             rms = np.sqrt(np.mean(sq[informative]))
             if rms == 0:
                 raise ValueError(

@@ -11,6 +11,8 @@ from sklearn_nullspace._lm import (
     khatri_rao_rhs,
     khatri_rao_rows,
     levenberg_marquardt_e1,
+    pack_symmetric,
+    packed_kron_gram,
 )
 
 
@@ -72,6 +74,25 @@ def test_gram_and_rhs_match_explicit_jacobian(chunk_size):
     )
     np.testing.assert_allclose(
         khatri_rao_rhs(G, F, r, w).ravel(), J.T @ (w * r), atol=1e-12
+    )
+
+
+def test_packed_kron_gram_is_the_sum_of_kronecker_products():
+    rng = np.random.default_rng(4)
+    B = rng.normal(size=(30, 5, 2))
+    M = B @ B.transpose(0, 2, 1)  # symmetric, rank 2
+    F, w = rng.normal(size=(30, 4)), rng.uniform(0.1, 2, 30)
+    expected = sum(
+        wn * np.kron(Mn, np.outer(f, f)) for wn, Mn, f in zip(w, M, F, strict=True)
+    )
+    np.testing.assert_allclose(
+        packed_kron_gram(pack_symmetric(M), F, w), expected, atol=1e-12
+    )
+    ia, ja = np.triu_indices(4)
+    np.testing.assert_allclose(
+        packed_kron_gram(pack_symmetric(M), F, F_packed=F[:, ia] * F[:, ja]),
+        packed_kron_gram(pack_symmetric(M), F, np.ones(30)),
+        atol=1e-12,
     )
 
 

@@ -22,6 +22,7 @@ from sklearn_nullspace._local import receptive_weights, with_bias
 from sklearn_nullspace._policy import (
     _ConsistentFactor,
     _gcv_alpha,
+    _local_factors,
     _ProjectedRows,
 )
 
@@ -128,6 +129,39 @@ def test_each_local_model_solves_its_weighted_problem(weighting):
             with_bias(X[keep] - center), N[keep], U[keep], weights[keep, m], alpha
         )
         assert_allclose(est.local_coefs_[m], expected, rtol=1e-7, atol=1e-9)
+
+
+def test_each_local_model_solves_its_direction_only_problem():
+    # Without projections the objective is sum w (v_hat . W f - ||v||)^2,
+    # that is ||P (v - W f)||^2 with P = v_hat v_hat^T.
+    X, _, N, U = _problem(n=60, noise=0.3)
+    V = np.einsum("nij,nj->ni", N, U)
+    sw = np.random.default_rng(2).uniform(0.2, 2.0, size=len(X))
+    alpha = 1e-2
+    est = ConstraintConsistentPolicy(
+        model="local_linear", sigma2=0.3, alpha=alpha, weighting="uniform"
+    ).fit(X, V, sample_weight=sw)
+    assert len(est.centers_) > 1
+    v_hat = V / np.linalg.norm(V, axis=1, keepdims=True)
+    P = v_hat[:, :, None] * v_hat[:, None, :]
+    weights = receptive_weights(X, est.centers_, est.sigma2) * sw[:, None]
+    for m, center in enumerate(est.centers_):
+        keep = weights[:, m] > 1e-6
+        expected = _dense_solution(
+            with_bias(X[keep] - center), P[keep], V[keep], weights[keep, m], alpha
+        )
+        assert_allclose(est.local_coefs_[m], expected, rtol=1e-7, atol=1e-9)
+
+
+def test_local_factors_do_not_depend_on_the_chunks():
+    X, _, N, U = _problem(n=60, noise=0.3)
+    rows = _ProjectedRows(N, U)
+    centers = X[:4]
+    weights = receptive_weights(X, centers, 0.3)
+    one = _local_factors(X, centers, weights, rows)
+    many = _local_factors(X, centers, weights, rows, chunk_size=7)
+    for a, b in zip(one, many, strict=True):
+        assert_allclose(a.solve(1e-3)[0], b.solve(1e-3)[0], rtol=1e-10, atol=1e-12)
 
 
 def test_gcv_counts_rank_n_observations_per_sample():
