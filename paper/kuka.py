@@ -107,6 +107,7 @@ import warnings
 import numpy as np
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
+from sklearn.frozen import FrozenEstimator
 from sklearn.model_selection import GroupShuffleSplit
 
 from paper._common import (
@@ -125,12 +126,14 @@ from sklearn_nullspace import (
     LocalLinearRegressor,
     NullspaceComponentRegressor,
     RBFFeatures,
+    TaskConstraintEstimator,
     TwoStepNullspaceLearner,
 )
 from sklearn_nullspace.datasets import LWR_DEFAULT_POSTURE, make_kuka_lwr
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
+    subspace_error,
     unconstrained_policy_error,
 )
 
@@ -184,6 +187,8 @@ SPACE_NAMES = {
 METHOD_NAMES = {
     "direct": "Direct",
     "novel": "Novel (ours)",
+    "learnt": "Novel + learnt constraint (ours)",
+    "true_projections": "Step 2 with the true N (reference)",
 }
 SIGMA2 = 0.25  # the paper's receptive-field variance
 ALPHA = 0.015  # policy gain: see the module docstring
@@ -378,6 +383,40 @@ def evaluate_trial(
         row.update({f"n_iter_{g}": int(it), f"converged_{g}": bool(ok)})
     rows.append(row)
 
+    # The same step 1 (frozen: not refitted), then each task space's
+    # constraint learnt with the Jacobian as candidate rows and step 2 with
+    # the learnt projections. E_ns is that of what step 2 gets, N_hat u.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        start = time.perf_counter()
+        constrained = TwoStepNullspaceLearner(
+            FrozenEstimator(step1),
+            clone(learner.policy),
+            constraint=TaskConstraintEstimator(data.plant.jacobian, random_state=seed),
+        ).fit(X, U, groups)
+        extra = time.perf_counter() - start
+    ns_given = constrained.decompose(Xt, data.U[test], gt)[1]
+    row = scores(
+        dict(base, method="learnt", anchor=anchor), ns_given, constrained.predict(Xt)
+    )
+    est = constrained.constraint_
+    N_hat = est.predict_projection(Xt, gt)
+    for g, space in enumerate(est.groups_):
+        m = gt == space
+        row[f"subspace_{space}"] = subspace_error(N_t[m], N_hat[m])
+        row[f"n_constraints_{space}"] = int(est.n_constraints_[g])
+        row[f"fallback_{space}"] = bool(constrained.constraint_fallback_[g])
+    rows.append(dict(row, fit_seconds=seconds + extra))
+
+    # Reference: the same step 2 fitted on the actions with the true N.
+    start = time.perf_counter()
+    oracle = clone(learner.policy).fit(X, U, projections=data.N[train])
+    seconds = time.perf_counter() - start
+    ns_true_given = np.einsum("nij,nj->ni", N_t, data.U[test])
+    row = scores(
+        dict(base, method="true_projections"), ns_true_given, oracle.predict(Xt)
+    )
+    rows.append(dict(row, fit_seconds=seconds))
     return rows
 
 
@@ -439,6 +478,80 @@ def _worse(ours, paper):
     return "; ".join(notes)
 
 
+def _constraint_lines(rows, policies):
+    """The learnt constraints' section: subspace errors, sizes, the targets."""
+    lines = [
+        "",
+        "## Learnt constraints (Jacobian rows as candidates)",
+        "",
+        "Subspace error `mean ||N_hat - N||_F^2` on the test trajectories, the "
+        "number of rows `n_constraints='auto'` chose (the truth: 3 everywhere) and "
+        "the groups that fell back to step 1's components.",
+        "",
+        "| Policy | Constraint | subspace error mean | max | rows chosen | fallbacks |",
+        "|---|---|---|---|---|---|",
+    ]
+    worst = 0.0
+    for p in policies:
+        learnt = [r for r in rows if r["p"] == p and r["method"] == "learnt"]
+        for space in TASK_SPACES:
+            sub = np.array([r[f"subspace_{space}"] for r in learnt], float)
+            sizes = np.array([r[f"n_constraints_{space}"] for r in learnt], int)
+            chosen, times = np.unique(sizes, return_counts=True)
+            counts = ", ".join(f"{c}: {n}" for c, n in zip(chosen, times, strict=True))
+            falls = sum(bool(r[f"fallback_{space}"]) for r in learnt)
+            worst = max(worst, sub.max())
+            lines.append(
+                f"| p={p} | {SPACE_NAMES[space]} | {sub.mean():.2e} | "
+                f"{sub.max():.2e} | {counts} | {falls} / {len(learnt)} |"
+            )
+    lines += ["", "## Targets of the learnt constraints (issue 17)", ""]
+
+    def mark(ok):
+        return "met" if ok else "**not met**"
+
+    for p in policies:
+        learnt_ncpe = _values(rows, p, "learnt", "nCPE").mean()
+        learnt_nupe = _values(rows, p, "learnt", "nUPE").mean()
+        paper = PAPER_TABLE_VII.get(p, {}).get("novel", {}).get("nCPE")
+        if p in (2.0, 1.8) and paper:
+            lines.append(
+                f"- p={p}: nCPE {learnt_ncpe:.4f} at or below the paper's "
+                f"{paper[0]:.3f}, nUPE {learnt_nupe:.4f} at most 0.5: "
+                f"{mark(learnt_ncpe <= paper[0] and learnt_nupe <= 0.5)}"
+            )
+        elif "true_projections" in {r["method"] for r in rows}:
+            ratios = [
+                learnt_nupe / _values(rows, p, "true_projections", "nUPE").mean(),
+                learnt_ncpe / _values(rows, p, "true_projections", "nCPE").mean(),
+            ]
+            lines.append(
+                f"- p={p}: nUPE and nCPE {ratios[0]:.2f}x and {ratios[1]:.2f}x "
+                "those of step 2 with the true N (at most 1.5x): "
+                f"{mark(max(ratios) <= 1.5)}"
+            )
+    cells = [
+        (p, space)
+        for p in policies
+        for space in TASK_SPACES
+        if PAPER_TABLE_VI.get(p, {}).get(space)
+    ]
+    below = sum(
+        _values(rows, p, "learnt", f"E_ns_{space}").mean()
+        <= PAPER_TABLE_VI[p][space]["novel"][0]
+        for p, space in cells
+    )
+    lines.append(
+        f"- Table VI, the learnt row at or below the paper's Novel mean: "
+        f"{below} / {len(cells)} cells: {mark(below == len(cells))}"
+    )
+    lines.append(
+        f"- subspace error at most 1e-3 in every task space and trial: worst "
+        f"{worst:.2e}: {mark(worst <= 1e-3)}"
+    )
+    return lines
+
+
 def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     """Write Tables VI and VII (ours beside the paper's) as markdown.
 
@@ -498,17 +611,21 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     misses = []
     for p in policies:
         for space in TASK_SPACES:
-            for method in ("novel", "direct"):
+            for method in ("novel", "learnt", "direct"):
                 v = _values(rows, p, method, f"E_ns_{space}")
-                paper = PAPER_TABLE_VI.get(p, {}).get(space, {}).get(method)
+                if v.size == 0:
+                    continue
+                paper_method = "direct" if method == "direct" else "novel"
+                paper = PAPER_TABLE_VI.get(p, {}).get(space, {}).get(paper_method)
                 lines.append(
                     f"| p={p} | {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | "
                     f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
                     f"{paper_cell(paper, '{:.3f}')} |"
                 )
-                if method == "novel" and paper and _worse(v, paper):
+                if method != "direct" and paper and _worse(v, paper):
                     misses.append(
-                        f"Table VI, p={p}, {SPACE_NAMES[space]}: {_worse(v, paper)}"
+                        f"Table VI, p={p}, {SPACE_NAMES[space]}, "
+                        f"{METHOD_NAMES[method]}: {_worse(v, paper)}"
                     )
     lines += [
         "",
@@ -523,28 +640,34 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
             cells = []
             for key in ("nUPE", "nCPE"):
                 v = _values(rows, p, method, key)
-                paper_method = "novel" if method.startswith("novel") else method
+                paper_method = "direct" if method == "direct" else "novel"
                 paper = PAPER_TABLE_VII.get(p, {}).get(paper_method, {}).get(key)
-                shown = paper if method in ("novel", "direct") else None
+                shown = paper if method != "true_projections" else None
                 cells.append(
                     f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
                     f"{paper_cell(shown, '{:.3f}')}"
                 )
-                if method == "novel" and paper and _worse(v, paper):
-                    misses.append(f"Table VII, p={p}, {key}: {_worse(v, paper)}")
+                if method in ("novel", "learnt") and paper and _worse(v, paper):
+                    misses.append(
+                        f"Table VII, p={p}, {METHOD_NAMES[method]}, {key}: "
+                        f"{_worse(v, paper)}"
+                    )
             lines.append(
                 f"| p={p} | {METHOD_NAMES[method]} | " + " | ".join(cells) + " |"
             )
     lines += ["", "## Cells where ours is worse than the paper (mean or s.d.)", ""]
     lines += [f"- {m}" for m in misses] or ["- none"]
     beaten = []
-    for p in policies:
-        for key in [f"E_ns_{s}" for s in TASK_SPACES] + ["nUPE", "nCPE"]:
-            if (
-                _values(rows, p, "novel", key).mean()
-                >= _values(rows, p, "direct", key).mean()
-            ):
-                beaten.append(f"p={p} {key}")
+    for method in ("novel", "learnt"):
+        if method not in methods:
+            continue
+        for p in policies:
+            for key in [f"E_ns_{s}" for s in TASK_SPACES] + ["nUPE", "nCPE"]:
+                if (
+                    _values(rows, p, method, key).mean()
+                    >= _values(rows, p, "direct", key).mean()
+                ):
+                    beaten.append(f"{METHOD_NAMES[method]}, p={p} {key}")
     lines += ["", "## Rows where Direct beats ours (mean)", ""]
     lines += [f"- {b}" for b in beaten] or ["- none"]
     fit = {
@@ -553,6 +676,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
     }
     lines += ["", "## Mean fit time per trial", ""]
     lines += [f"- {METHOD_NAMES[m]}: {fit[m]:.1f} s" for m in methods]
+    if "learnt" in methods:
+        lines += _constraint_lines(rows, policies)
     write_markdown(path, lines)
     return path
 

@@ -44,8 +44,8 @@ def test_kuka_files_appear(kuka_run):
 def test_kuka_trials_are_finite(kuka_run):
     out, _ = kuka_run
     df = pd.read_csv(out / "kuka_trials.csv")
-    assert len(df) == 2 * 2 * 2  # policies x trials x (direct, novel)
-    assert set(df.method) == {"direct", "novel"}
+    assert len(df) == 2 * 2 * 4  # policies x trials x methods
+    assert set(df.method) == {"direct", "novel", "learnt", "true_projections"}
     metrics = [f"E_ns_{s}" for s in kuka.TASK_SPACES] + ["nUPE", "nCPE"]
     values = df[metrics].to_numpy(dtype=float)
     assert np.isfinite(values).all() and (values >= 0).all()
