@@ -236,3 +236,18 @@ def test_bench_constraint_smoke(tmp_path):
     text = (tmp_path / "constraint_alternatives.md").read_text()
     _assert_stamped(before, bench, text, [csv])
     assert "## The two-step learner's policy" in text
+
+
+def test_bench_kinematics_smoke(tmp_path):
+    pytest.importorskip("pinocchio")
+    pytest.importorskip("pybullet_data")
+    bench = _load_script(BENCHMARKS / "bench_kinematics.py")
+    before = bench.source_stamp()
+    out = tmp_path / "kinematics.md"
+    timings, text = bench.main(
+        ["--n-states", "200", "--repeats", "1", "--out", str(out)]
+    )
+    assert out.read_text() == text
+    assert len(timings) == 4 and all(seconds > 0 for _, seconds in timings)
+    assert "Target: FrameJacobian on 1e5 states in under 2 s" in text
+    _assert_stamped(before, bench, text)

@@ -1,6 +1,6 @@
 """Simulated plants and data generators of the paper's experiments.
 
-Four plants, each with vectorised kinematics (every function broadcasts over
+Five plants, each with vectorised kinematics (every function broadcasts over
 leading axes of ``q`` of shape (..., n_joints)) and a generator returning a
 :class:`~sklearn.utils.Bunch` with the observations and the ground truth:
 
@@ -13,7 +13,10 @@ leading axes of ``q`` of shape (..., n_joints)) and a generator returning a
 - :class:`DrawingSurface` and :func:`make_surface_drawing`: a fingertip
   drawing circles on a tilted plane or a sphere, as a motion tracker sees
   it (noisy positions, glitches), constrained by the surface normal
-  (after Lin, Howard & Vijayakumar, ICRA 2015).
+  (after Lin, Howard & Vijayakumar, ICRA 2015);
+- :class:`URDFArm` and :func:`make_urdf_arm`: any serial arm given by its
+  URDF, with the LWR's task spaces on one of its frames (needs the
+  ``robots`` extra, pinocchio).
 
 Notation: ``q`` (``x`` for the toy) the state, of shape (n_samples, d); ``u``
 (``dq``) the action; ``r`` the task-space coordinates and ``A = J`` the
@@ -49,6 +52,7 @@ from ._policies import (
 )
 from ._surface import CircleDrawingPolicy, DrawingSurface, make_surface_drawing
 from ._toy import ToySystem, make_toy
+from ._urdf_arm import URDFArm, make_urdf_arm
 
 __all__ = [
     "LWR_DEFAULT_POSTURE",
@@ -61,9 +65,11 @@ __all__ = [
     "PlanarArm",
     "SinusoidalPolicy",
     "ToySystem",
+    "URDFArm",
     "make_kuka_lwr",
     "make_planar_arm",
     "make_surface_drawing",
     "make_toy",
+    "make_urdf_arm",
     "random_task_frames",
 ]

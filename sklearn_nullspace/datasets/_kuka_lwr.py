@@ -184,7 +184,9 @@ def random_task_frames(task_spaces, max_angle, random_state=None):
 
     Each frame is a rotation about an axis drawn uniformly on the unit
     sphere by an angle drawn from ``U[0, max_angle]``, for benches of
-    constraint learners on task spaces tilted against the base frame.
+    constraint learners on task spaces tilted against the base frame. The
+    task spaces of :class:`~sklearn_nullspace.datasets.URDFArm` have the
+    same names, so the frames serve :func:`make_urdf_arm` too.
 
     Parameters
     ----------
@@ -201,7 +203,8 @@ def random_task_frames(task_spaces, max_angle, random_state=None):
     -------
     task_frames : dict of str to ndarray of shape (3,)
         Rotation vectors ``angle * axis``, for ``task_frames`` of
-        :class:`KukaLWR` or :func:`make_kuka_lwr`.
+        :class:`KukaLWR`, :func:`make_kuka_lwr`, :class:`URDFArm` or
+        :func:`make_urdf_arm`.
 
     Examples
     --------
@@ -224,7 +227,103 @@ def random_task_frames(task_spaces, max_angle, random_state=None):
     return frames
 
 
-class KukaLWR(_Plant):
+class _SerialArm(_Plant):
+    """Task spaces on the pose of a serial arm's end frame, in task frames.
+
+    The machinery :class:`KukaLWR` and
+    :class:`~sklearn_nullspace.datasets.URDFArm` share (module notes): the
+    task-space names, the orientation coordinates relative to a reference
+    posture, and the task frames. Subclasses define ``n_joints``,
+    ``end_effector_pose(q)`` (..., 4, 4) and ``jacobian(q)`` (..., 6, d), the
+    geometric Jacobian in the base frame (linear rows, then angular), and call
+    :meth:`_set_task_spaces` from ``__init__``.
+    """
+
+    coordinate_names = ["x", "y", "z", "theta_x", "theta_y", "theta_z"]
+    rate_rows = (3, 4, 5)
+    _task_rows = _lwr_task_rows()
+
+    def _set_task_spaces(self, reference_posture, task_frames):
+        self.reference_posture = _check_vector(
+            reference_posture, "reference_posture", self.n_joints
+        )
+        self.task_frames = _check_task_frames(task_frames, self.task_spaces)
+        self._R_ref = self.end_effector_pose(self.reference_posture)[:3, :3]
+
+    def task_frame(self, task_space):
+        """Rotation ``R`` of the task frame of ``task_space``, of shape (3, 3).
+
+        Its columns are the task frame's axes in base coordinates; the
+        identity for a task space in the base frame.
+        """
+        self.task_rows(task_space)
+        R = self._tilt(task_space)
+        return np.eye(3) if R is None else R.copy()
+
+    def _tilt(self, task_space):
+        """The frame of ``task_space``, or None for the base frame.
+
+        An exact identity counts as the base frame, so that it reproduces
+        the base-frame arithmetic (and data) bit for bit.
+        """
+        frames = self.task_frames
+        R = frames.get(task_space) if isinstance(frames, dict) else frames
+        if R is None or np.array_equal(R, np.eye(3)):
+            return None
+        return R
+
+    def task_position(self, q, task_space):
+        """Task-space coordinates ``r`` of ``task_space``, of shape (..., k).
+
+        ``S [R^T p ; R^T theta]``: the end frame's (the LWR's flange's)
+        position and orientation coordinates of :meth:`forward_kinematics`
+        in the task frame ``R``
+        (:meth:`task_frame`), restricted to the task space's coordinates.
+        """
+        rows = self.task_rows(task_space)
+        R = self._tilt(task_space)
+        r = self.forward_kinematics(q)
+        if R is not None:
+            # row vectors: (R^T p)^T = p^T R
+            r = np.concatenate([r[..., :3] @ R, r[..., 3:] @ R], axis=-1)
+        return r[..., rows]
+
+    def task_jacobian(self, q, task_space):
+        """Constraint matrix ``A`` of ``task_space``, of shape (..., k, d).
+
+        ``S blkdiag(R^T, R^T) J``: the rows of the base-frame
+        :meth:`jacobian` rotated into the task frame ``R``, restricted to
+        the task space's coordinates.
+        """
+        rows = self.task_rows(task_space)
+        R = self._tilt(task_space)
+        J = self.jacobian(q)
+        if R is not None:
+            J = np.concatenate([R.T @ J[..., :3, :], R.T @ J[..., 3:, :]], axis=-2)
+        return J[..., rows, :]
+
+    def orientation(self, R):
+        """Rotation vector ``log(R R_ref^T)`` of rotations ``R`` (..., 3, 3)."""
+        R = np.asarray(R, dtype=np.float64)
+        rel = R @ self._R_ref.T
+        flat = rel.reshape(-1, 3, 3)
+        return Rotation.from_matrix(flat).as_rotvec().reshape(R.shape[:-2] + (3,))
+
+    def forward_kinematics(self, q):
+        """End-frame coordinates ``(x, y, z, theta_x, theta_y, theta_z)``, (..., 6).
+
+        The position of the end frame (the LWR's flange) and its orientation
+        ``theta`` relative to the reference posture (:meth:`orientation`).
+        In the base frame, whatever the task frames (:meth:`task_position`
+        gives a task space's coordinates in its frame).
+        """
+        pose = self.end_effector_pose(q)
+        return np.concatenate(
+            [pose[..., :3, 3], self.orientation(pose[..., :3, :3])], axis=-1
+        )
+
+
+class KukaLWR(_SerialArm):
     """Kinematics of the 7-DOF KUKA lightweight arm (LWR-III).
 
     Parameters
@@ -286,71 +385,13 @@ class KukaLWR(_Plant):
 
     n_joints = 7
     dt = 1.0
-    coordinate_names = ["x", "y", "z", "theta_x", "theta_y", "theta_z"]
-    rate_rows = (3, 4, 5)
-    _task_rows = _lwr_task_rows()
 
     def __init__(self, reference_posture=None, task_frames=None):
         self.d = LWR_D.copy()
         self.alpha = LWR_ALPHA.copy()
         if reference_posture is None:
             reference_posture = LWR_DEFAULT_POSTURE
-        self.reference_posture = _check_vector(
-            reference_posture, "reference_posture", 7
-        )
-        self.task_frames = _check_task_frames(task_frames, self.task_spaces)
-        self._R_ref = self.end_effector_pose(self.reference_posture)[:3, :3]
-
-    def task_frame(self, task_space):
-        """Rotation ``R`` of the task frame of ``task_space``, of shape (3, 3).
-
-        Its columns are the task frame's axes in base coordinates; the
-        identity for a task space in the base frame.
-        """
-        self.task_rows(task_space)
-        R = self._tilt(task_space)
-        return np.eye(3) if R is None else R.copy()
-
-    def _tilt(self, task_space):
-        """The frame of ``task_space``, or None for the base frame.
-
-        An exact identity counts as the base frame, so that it reproduces
-        the base-frame arithmetic (and data) bit for bit.
-        """
-        frames = self.task_frames
-        R = frames.get(task_space) if isinstance(frames, dict) else frames
-        if R is None or np.array_equal(R, np.eye(3)):
-            return None
-        return R
-
-    def task_position(self, q, task_space):
-        """Task-space coordinates ``r`` of ``task_space``, of shape (..., k).
-
-        ``S [R^T p ; R^T theta]``: the flange position and orientation
-        coordinates of :meth:`forward_kinematics` in the task frame ``R``
-        (:meth:`task_frame`), restricted to the task space's coordinates.
-        """
-        rows = self.task_rows(task_space)
-        R = self._tilt(task_space)
-        r = self.forward_kinematics(q)
-        if R is not None:
-            # row vectors: (R^T p)^T = p^T R
-            r = np.concatenate([r[..., :3] @ R, r[..., 3:] @ R], axis=-1)
-        return r[..., rows]
-
-    def task_jacobian(self, q, task_space):
-        """Constraint matrix ``A`` of ``task_space``, of shape (..., k, 7).
-
-        ``S blkdiag(R^T, R^T) J``: the rows of the base-frame
-        :meth:`jacobian` rotated into the task frame ``R``, restricted to
-        the task space's coordinates.
-        """
-        rows = self.task_rows(task_space)
-        R = self._tilt(task_space)
-        J = self.jacobian(q)
-        if R is not None:
-            J = np.concatenate([R.T @ J[..., :3, :], R.T @ J[..., 3:, :]], axis=-2)
-        return J[..., rows, :]
+        self._set_task_spaces(reference_posture, task_frames)
 
     def link_frames(self, q):
         """Homogeneous transforms of frames 0 (base) to 7 (flange).
@@ -391,24 +432,6 @@ class KukaLWR(_Plant):
         """Origins of frames 0 to 7, of shape (..., 8, 3) (for drawing)."""
         return self.link_frames(q)[..., :3, 3]
 
-    def orientation(self, R):
-        """Rotation vector ``log(R R_ref^T)`` of rotations ``R`` (..., 3, 3)."""
-        R = np.asarray(R, dtype=np.float64)
-        rel = R @ self._R_ref.T
-        flat = rel.reshape(-1, 3, 3)
-        return Rotation.from_matrix(flat).as_rotvec().reshape(R.shape[:-2] + (3,))
-
-    def forward_kinematics(self, q):
-        """Flange coordinates ``(x, y, z, theta_x, theta_y, theta_z)``, (..., 6).
-
-        In the base frame, whatever the task frames (:meth:`task_position`
-        gives a task space's coordinates in its frame).
-        """
-        pose = self.end_effector_pose(q)
-        return np.concatenate(
-            [pose[..., :3, 3], self.orientation(pose[..., :3, :3])], axis=-1
-        )
-
     def jacobian(self, q):
         """Geometric Jacobian of the flange in the base frame, (..., 6, 7).
 
@@ -429,6 +452,38 @@ class KukaLWR(_Plant):
         if self.task_frames is not None:
             args += f", task_frames={_frames_as_lists(self.task_frames)!r}"
         return f"KukaLWR({args})"
+
+
+def _draw_tasks(
+    rng, arm, space, n_trajectories, posture, start_spread, ranges, gain_range
+):
+    """Start postures, targets and gains of one task space's trajectories.
+
+    Drawn in this order from ``rng``: starts ``posture + U[-start_spread,
+    start_spread]^d``, targets (per coordinate of the task space, from
+    ``ranges``, one interval per coordinate of :meth:`forward_kinematics`;
+    in a tilted task frame with position coordinates all three base
+    coordinates of the point first, then its orientation coordinates), gains
+    ``U[gain_range]``. Returns arrays of shape (n, d), (n, k) and (n,).
+    """
+    rows = arm.task_rows(space)
+    start = posture + rng.uniform(
+        -start_spread, start_spread, size=(n_trajectories, arm.n_joints)
+    )
+    R = arm._tilt(space)
+    if R is None or min(rows) >= 3:
+        target = [rng.uniform(*ranges[i], size=n_trajectories) for i in rows]
+    else:
+        point = np.column_stack(
+            [rng.uniform(*ranges[i], size=n_trajectories) for i in range(3)]
+        )
+        point = point @ R  # rows R^T p*, in the task frame
+        target = [
+            point[:, i] if i < 3 else rng.uniform(*ranges[i], size=n_trajectories)
+            for i in rows
+        ]
+    gain = rng.uniform(*gain_range, size=n_trajectories)
+    return start, np.column_stack(target), gain
 
 
 def _describe_frames(lwr, task_spaces):
@@ -607,24 +662,12 @@ default=("xyz", "xy_thetax", "xz_thetax", "yz_thetax")
 
     starts, targets, gains = [], [], []
     for space in task_spaces:
-        rows = lwr.task_rows(space)
-        starts.append(
-            posture + rng.uniform(-start_spread, start_spread, size=(n_trajectories, 7))
+        start, target, gain = _draw_tasks(
+            rng, lwr, space, n_trajectories, posture, start_spread, ranges, gain_range
         )
-        R = lwr._tilt(space)
-        if R is None or min(rows) >= 3:
-            target = [rng.uniform(*ranges[i], size=n_trajectories) for i in rows]
-        else:
-            point = np.column_stack(
-                [rng.uniform(*ranges[i], size=n_trajectories) for i in range(3)]
-            )
-            point = point @ R  # rows R^T p*, in the task frame
-            target = [
-                point[:, i] if i < 3 else rng.uniform(*ranges[i], size=n_trajectories)
-                for i in rows
-            ]
-        targets.append(np.column_stack(target))
-        gains.append(rng.uniform(*gain_range, size=n_trajectories))
+        starts.append(start)
+        targets.append(target)
+        gains.append(gain)
     data = _simulate_groups(
         policy, lwr, task_spaces, starts, targets, gains, n_steps, dt
     )
