@@ -131,12 +131,12 @@ def packed_kron_gram(M_packed, F, weights=None, F_packed=None):
     if weights is not None:
         M_packed = M_packed * weights[:, None]
     products = M_packed.T @ F_packed
-    rows, cols = _symmetric_index(d), _symmetric_index(m)
+    rows, cols = symmetric_index(d), symmetric_index(m)
     gram = products[rows[:, None, :, None], cols[None, :, None, :]]
     return gram.reshape(d * m, d * m)
 
 
-def _symmetric_index(d):
+def symmetric_index(d):
     """(d, d) positions of each entry of a symmetric matrix in its packed form."""
     iu, ju = np.triu_indices(d)
     index = np.empty((d, d), dtype=np.intp)

@@ -54,11 +54,11 @@ from sklearn.utils.validation import (
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._lm import (
     CHUNK_SIZE,
-    _symmetric_index,
     khatri_rao_gram,
     khatri_rao_rhs,
     khatri_rao_rows,
     pack_symmetric,
+    symmetric_index,
     triangular_factor,
 )
 from sklearn_nullspace._local import (
@@ -315,8 +315,11 @@ def _local_factors(X, centers, weights, rows, chunk_size=CHUNK_SIZE):
     ia, ja = np.triu_indices(m)
     moments = np.zeros((rows.M.shape[1] * len(ia), len(centers)))
     cross = np.zeros((d * m, len(centers)))
-    for start in range(0, n, chunk_size):
-        stop = min(start + chunk_size, n)
+    # Samples per block: the block's packed terms stay at about
+    # chunk_size * 256 doubles (8 MB by default) whatever d and m.
+    block = max(1, min(chunk_size, chunk_size * 256 // len(moments)))
+    for start in range(0, n, block):
+        stop = min(start + block, n)
         z = with_bias(X[start:stop])
         terms = rows.M[start:stop, :, None] * (z[:, ia] * z[:, ja])[:, None, :]
         moments += terms.reshape(stop - start, -1).T @ W[start:stop]
@@ -325,8 +328,8 @@ def _local_factors(X, centers, weights, rows, chunk_size=CHUNK_SIZE):
     totals, n_effs = rows.sq @ W, rows.rank @ W
     # Entry ((i, a), (j, b)) of a gram is moment (pair(i, j), pair(a, b)).
     entry = (
-        _symmetric_index(d)[:, None, :, None] * len(ia)
-        + _symmetric_index(m)[None, :, None, :]
+        symmetric_index(d)[:, None, :, None] * len(ia)
+        + symmetric_index(m)[None, :, None, :]
     ).reshape(d * m, d * m)
     factors = []
     for k, center in enumerate(centers):
