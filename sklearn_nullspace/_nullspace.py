@@ -45,6 +45,22 @@ from sklearn_nullspace.metrics import projection_error
 
 __all__ = ["NullspaceComponentRegressor"]
 
+# A group whose E1 exceeds this fraction of its fitted component's energy
+# (relative_error_) is not one constraint family: step 1 warns. Measured in
+# benchmarks/results/mixed_groups.md.
+MIXED_GROUP_ERROR = 0.25
+
+
+def _relative_error(U, V):
+    """``sum ||P~ u - v||^2 / sum ||v||^2``, ``P~`` the projection onto ``v``."""
+    sq = np.einsum("ij,ij->i", V, V)
+    energy = float(np.sum(sq))
+    if energy == 0:
+        return np.inf
+    along = np.einsum("ij,ij->i", U, V) / np.where(sq > 0, sq, 1.0)
+    return float(np.sum((along[:, None] * V - V) ** 2)) / energy
+
+
 # Relative singular-value cut-off of the orthonormalised features: directions
 # the training states barely excite would need huge weights and extrapolate
 # wildly between samples.
@@ -146,6 +162,12 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
     training_error_ : ndarray of shape (n_groups,)
         Training E1 of each group, normalised by the total variance of its
         actions (:func:`~sklearn_nullspace.metrics.projection_error`).
+    relative_error_ : ndarray of shape (n_groups,)
+        Training E1 of each group relative to the energy of its fitted
+        component, ``sum ||P~ u - v||^2 / sum ||v||^2``: near 0 for the
+        actions of one task space (the noise's share along ``v``), large for
+        a group that mixes constraints. Above 0.25 fit warns
+        (``docs/settings.md``).
     n_iter_ : ndarray of shape (n_groups,)
         LM iterations of the kept start (summed over local models).
     converged_ : ndarray of shape (n_groups,)
@@ -326,14 +348,32 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             skipped = [locals_[label][1] for label in self.groups_]
             self.n_local_models_ = np.array([len(s) for s in skipped])
             self.n_skipped_local_models_ = np.array([int(s.sum()) for s in skipped])
+        predictions = [self.models_[g].predict(X[groups == g]) for g in self.groups_]
         self.training_error_ = np.array(
             [
-                projection_error(
-                    U[groups == g], self.models_[g].predict(X[groups == g])
-                )
-                for g in self.groups_
+                projection_error(U[groups == g], V)
+                for g, V in zip(self.groups_, predictions, strict=True)
             ]
         )
+        self.relative_error_ = np.array(
+            [
+                _relative_error(U[groups == g], V)
+                for g, V in zip(self.groups_, predictions, strict=True)
+            ]
+        )
+        mixed = self.relative_error_ > MIXED_GROUP_ERROR
+        if mixed.any():
+            warnings.warn(
+                f"the actions of group(s) {self.groups_[mixed].tolist()} are not "
+                "explained by one nullspace component (E1 relative to the "
+                f"component's energy {np.round(self.relative_error_[mixed], 3)}, "
+                f"more than {MIXED_GROUP_ERROR}; relative_error_ has every "
+                "group's). Check that each group holds the samples of one task "
+                "space (one constraint family): a group that mixes constraints "
+                "gives a policy far from the truth.",
+                UserWarning,
+                stacklevel=3,
+            )
         if not self.converged_.all():
             warnings.warn(
                 "Levenberg-Marquardt stopped on its iteration limit "

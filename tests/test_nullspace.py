@@ -188,3 +188,37 @@ def test_step1_weights_leave_out_corrupted_samples(attractor_demos):
     g = d["groups"]
     with pytest.raises(ValueError, match="zero for every sample of group 0"):
         est.fit(d["X"], d["U"], g, sample_weight=(g != 0).astype(float))
+
+
+def test_relative_error_is_the_e1_share_of_the_component():
+    from sklearn_nullspace._nullspace import _relative_error
+
+    rng = np.random.default_rng(0)
+    V = rng.normal(size=(20, 3))
+    T = rng.normal(size=(20, 3))
+    T -= np.einsum("ij,ij->i", T, V)[:, None] * V / (V**2).sum(1, keepdims=True)
+    assert _relative_error(V + T, V) == pytest.approx(0.0, abs=1e-14)  # u = v + t
+    # u = 2 v: the projection of u onto v is 2 v, the residual v, its share 1.
+    assert _relative_error(2 * V, V) == pytest.approx(1.0)
+    assert _relative_error(V, np.zeros_like(V)) == np.inf
+
+
+def test_warns_about_a_group_under_a_new_constraint_at_every_sample():
+    rng = np.random.default_rng(1)
+    n = 400
+    X = rng.uniform(-2, 2, size=(n, 2))
+    pi = -0.5 * X  # an attractor at the origin
+    # One task space per group: a fixed row; the mixed group: a row per sample.
+    rows = {"fixed": np.tile([0.6, 0.8], (n, 1)), "mixed": rng.normal(size=(n, 2))}
+    U, groups = [], []
+    for label, a in rows.items():
+        a = a / np.linalg.norm(a, axis=1, keepdims=True)
+        N = np.eye(2) - a[:, :, None] * a[:, None, :]
+        U.append(a * rng.uniform(-1, 1, (n, 1)) + np.einsum("nij,nj->ni", N, pi))
+        groups += [label] * n
+    X, U, groups = np.vstack([X, X]), np.vstack(U), np.array(groups)
+    est = NullspaceComponentRegressor(random_state=0)
+    with pytest.warns(UserWarning, match=r"\['mixed'\] are not explained"):
+        est.fit(X, U, groups)
+    fixed, mixed = est.relative_error_
+    assert fixed < 1e-6 < 0.25 < mixed
