@@ -478,6 +478,11 @@ def _worse(ours, paper):
     return "; ".join(notes)
 
 
+def _fmt(method):
+    """Three decimals as the paper prints; three digits for rows far below."""
+    return "{:.3g}" if method in ("learnt", "true_projections") else "{:.3f}"
+
+
 def _constraint_lines(rows, policies):
     """The learnt constraints' section: subspace errors, sizes, the targets."""
     lines = [
@@ -620,10 +625,11 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
                 if v.size == 0:
                     continue
                 paper_method = "direct" if method == "direct" else "novel"
+                fmt = _fmt(method)
                 paper = PAPER_TABLE_VI.get(p, {}).get(space, {}).get(paper_method)
                 lines.append(
                     f"| p={p} | {SPACE_NAMES[space]} | {METHOD_NAMES[method]} | "
-                    f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
+                    f"{mean_sd(v, fmt)} | {fmt.format(np.median(v))} | "
                     f"{paper_cell(paper, '{:.3f}')} |"
                 )
                 if method != "direct" and paper and _worse(v, paper):
@@ -645,10 +651,12 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None):
             for key in ("nUPE", "nCPE"):
                 v = _values(rows, p, method, key)
                 paper_method = "direct" if method == "direct" else "novel"
+                fmt = _fmt(method)
                 paper = PAPER_TABLE_VII.get(p, {}).get(paper_method, {}).get(key)
                 shown = paper if method != "true_projections" else None
+                fmt = _fmt(method)
                 cells.append(
-                    f"{mean_sd(v, '{:.3f}')} | {np.median(v):.3f} | "
+                    f"{mean_sd(v, fmt)} | {fmt.format(np.median(v))} | "
                     f"{paper_cell(shown, '{:.3f}')}"
                 )
                 if method in ("novel", "learnt") and paper and _worse(v, paper):
