@@ -2,6 +2,7 @@
 stamped with the commit of the checkout (``benchmarks/_common.py``)."""
 
 import importlib.util
+import json
 import os
 import sys
 from pathlib import Path
@@ -251,3 +252,42 @@ def test_bench_kinematics_smoke(tmp_path):
     assert len(timings) == 4 and all(seconds > 0 for _, seconds in timings)
     assert "Target: FrameJacobian on 1e5 states in under 2 s" in text
     _assert_stamped(before, bench, text)
+
+
+def test_bench_generalisation_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_generalisation.py")
+    before = bench.source_stamp()
+    frame, text = bench.main(
+        ["--families", "toy", "planar2", "--n-instances", "1", "--noise", "0"]
+        + ["--n-trajectories", "10", "--n-steps", "10", "--out-dir", str(tmp_path)]
+    )
+    csv = tmp_path / "generalisation.csv"
+    rows = pd.read_csv(csv)
+    # one row per family x instance x noise x method
+    assert len(rows) == 2 * 1 * 1 * len(bench.METHODS)
+    assert set(rows.method) == set(bench.METHODS)
+    metrics = ["nUPE_heldout", "nCPE_heldout", "nUPE_fresh", "nCPE_fresh"]
+    assert np.isfinite(rows[metrics + ["fit_seconds"]]).all().all()
+    two_step = rows[rows.method.isin(bench.TWO_STEP)]
+    assert np.isfinite(two_step.E_ns_heldout).all()
+    assert rows[~rows.method.isin(bench.TWO_STEP)].E_ns_heldout.isna().all()
+    # each instance's drawn parameters are recorded
+    plants = rows.drop_duplicates(["family", "instance"]).plant.map(json.loads)
+    assert {"constraints", "policy"} <= set(plants.iloc[0])
+    assert {"link_lengths", "attractor_deg", "task_spaces"} <= set(plants.iloc[1])
+    # step 2 on the true components, with the held-out truth choosing its
+    # ridge, bounds what the default learner reaches
+    nupe = rows.pivot_table(
+        index=["family", "instance"], columns="method", values="nUPE_heldout"
+    )
+    assert np.log(nupe.oracle).mean() <= np.log(nupe.default).mean()
+    assert (tmp_path / "generalisation.md").read_text() == text
+    for family in ("toy", "planar2"):
+        assert f"## {family}" in text
+    assert "| noise | method | nUPE held-out |" in text and "beats direct" in text
+    assert " nan " not in text.lower()
+    stamp = _assert_stamped(before, bench, text, [csv])
+    from PIL import Image
+
+    with Image.open(tmp_path / "generalisation.png") as png:
+        assert stamp in png.text["Source"]

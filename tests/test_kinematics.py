@@ -286,7 +286,7 @@ def test_wrong_configuration_shape(plant):
     "make, match",
     [
         (lambda: PlanarArm(link_lengths=(1.0, -1.0, 1.0)), "positive"),
-        (lambda: PlanarArm(link_lengths=(1.0, 1.0)), r"shape \(3,\)"),
+        (lambda: PlanarArm(link_lengths=(1.0,)), r"at least two links"),
         (lambda: KukaLWR(reference_posture=np.zeros(6)), r"shape \(7,\)"),
         (lambda: ToySystem([[0.0, 0.0]]), "non-zero rows"),
         (lambda: ToySystem([1.0, 0.0]), r"shape \(n_constraints, 2\)"),

@@ -1,16 +1,31 @@
-"""The planar three-link arm of the paper's section IV-B.
+"""Planar arms with ``n >= 2`` revolute joints; three links are the paper's IV-B.
 
-Joint angles ``q = (q1, q2, q3)`` are in radians (relative angles, ``q1``
+Joint angles ``q = (q1, ..., qn)`` are in radians (relative angles, ``q1``
 measured from the base x axis); parameters given in degrees carry a
 ``_deg`` suffix. The end-effector coordinates are::
 
     x = sum_i l_i cos(q1 + ... + qi),   y = sum_i l_i sin(q1 + ... + qi),
-    theta = q1 + q2 + q3.
+    theta = q1 + ... + qn.
 
 Task spaces are named by their coordinates: ``"x"``, ``"y"``, ``"theta"``,
 ``"xy"``, ``"x_theta"``, ``"y_theta"`` and ``"xy_theta"`` (the full pose,
-which leaves no redundancy).
+which leaves no redundancy on three links).
+
+Row-matrix task spaces. A task space may also be any full-rank matrix ``S``
+of shape (k, 3) of combinations of the ``(x, y, theta)`` rows, e.g. the
+tilted row ``[[1, 1, 0]] / sqrt(2)``: its coordinates and constraint are::
+
+    r = S (x, y, theta),     A = S J,
+
+with ``J`` the ``(x, y, theta)`` Jacobian (:meth:`PlanarArm.jacobian`). A
+named task space is the special case of ``S`` a selection of rows
+(:meth:`PlanarArm.task_matrix`). Row-matrix task spaces carry names too
+(their ``groups`` label): the keys of ``task_matrices`` of
+:class:`PlanarArm`, or, in :func:`make_planar_arm`, the dict keys or
+``"rows<i>"`` for the matrix at position ``i`` of ``task_spaces``.
 """
+
+from collections.abc import Mapping
 
 import numpy as np
 from sklearn.utils import check_random_state
@@ -40,26 +55,73 @@ _PLANAR_TASK_ROWS = {
     "xy_theta": [0, 1, 2],
 }
 
+_NUMBER_WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six"}
+
+
+def _check_task_matrix(value, name):
+    """A row-matrix task space as a float array of shape (k, 3), full rank."""
+    try:
+        S = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"task space {name!r} must be a task-space name or an array of "
+            f"shape (k, 3), got {value!r}."
+        ) from exc
+    if S.ndim != 2 or S.shape[1] != 3 or not 1 <= S.shape[0] <= 3:
+        hint = " (wrap a single row as [[a, b, c]])" if S.shape == (3,) else ""
+        raise ValueError(
+            f"task space {name!r} must be an array of shape (k, 3) with "
+            f"1 <= k <= 3{hint}, got shape {S.shape}."
+        )
+    if not np.all(np.isfinite(S)):
+        raise ValueError(f"task space {name!r} must be finite, got {value!r}.")
+    if np.linalg.matrix_rank(S) < S.shape[0]:
+        raise ValueError(
+            f"task space {name!r} must have linearly independent rows (rank "
+            f"{S.shape[0]}), got rank {np.linalg.matrix_rank(S)}: {S.tolist()!r}."
+        )
+    return S
+
+
+def _annulus(lengths):
+    """Inner and outer radius of the points a chain of ``lengths`` reaches.
+
+    The inner radius is ``max(0, l_max - sum of the other links)``, written
+    so that two links give ``|l1 - l2|`` exactly.
+    """
+    longest = int(np.argmax(lengths))
+    rest = np.delete(lengths, longest)
+    return max(0.0, lengths[longest] - rest.sum()), lengths.sum()
+
 
 class PlanarArm(_Plant):
-    """Kinematics of a planar arm with three revolute joints.
+    """Kinematics of a planar arm with ``n >= 2`` revolute joints.
 
     Parameters
     ----------
-    link_lengths : array-like of shape (3,), default=(1.0, 1.0, 1.0)
-        Link lengths in metres.
+    link_lengths : array-like of shape (n_joints,), default=(1.0, 1.0, 1.0)
+        Link lengths in metres, one per joint; at least two.
+    task_matrices : dict of str to array-like of shape (k, 3), default=None
+        Row-matrix task spaces (module notes): from a name to a matrix ``S``
+        of ``k`` linearly independent combinations of the ``(x, y, theta)``
+        rows, ``r = S (x, y, theta)`` and ``A = S J``. Names must differ
+        from the named task spaces (``"xy"``, ...).
 
     Attributes
     ----------
     n_joints : int
-        3.
+        Number of joints, ``len(link_lengths)``.
     dt : float
         Default time step of :func:`~sklearn_nullspace.control.rollout`,
         0.02 s (50 Hz, as in the paper).
+    link_lengths : ndarray of shape (n_joints,)
+    task_matrices : dict of str to ndarray of shape (k, 3)
+        The row-matrix task spaces (empty without ``task_matrices``).
     coordinate_names : list of str
         ``["x", "y", "theta"]``, the rows of :meth:`forward_kinematics`.
     task_spaces : tuple of str
-        The valid task-space names.
+        The valid task-space names: the named ones, then those of
+        ``task_matrices``.
 
     Examples
     --------
@@ -71,21 +133,90 @@ class PlanarArm(_Plant):
     >>> arm.task_jacobian(np.zeros(3), "xy")
     array([[-0., -0., -0.],
            [ 3.,  2.,  1.]])
+
+    Two links, and a task space along the tilted row ``x + y``:
+
+    >>> arm = PlanarArm([1.0, 0.5], task_matrices={"diag": [[1.0, 1.0, 0.0]]})
+    >>> arm.n_joints, arm.task_spaces[-1]
+    (2, 'diag')
+    >>> arm.task_jacobian(np.zeros(2), "diag")
+    array([[1.5, 0.5]])
     """
 
-    n_joints = 3
     dt = 0.02
     coordinate_names = ["x", "y", "theta"]
-    _task_rows = _PLANAR_TASK_ROWS
 
-    def __init__(self, link_lengths=(1.0, 1.0, 1.0)):
-        lengths = _check_vector(link_lengths, "link_lengths", 3)
+    def __init__(self, link_lengths=(1.0, 1.0, 1.0), task_matrices=None):
+        lengths = _check_vector(link_lengths, "link_lengths")
+        if lengths.shape[0] < 2:
+            raise ValueError(
+                f"link_lengths must have at least two links, got {link_lengths!r}."
+            )
         if np.any(lengths <= 0):
             raise ValueError(f"link_lengths must be positive, got {link_lengths!r}.")
         self.link_lengths = lengths
+        self.n_joints = lengths.shape[0]
+        if task_matrices is None:
+            task_matrices = {}
+        if not isinstance(task_matrices, Mapping):
+            raise ValueError(
+                "task_matrices must be a dict from task-space name to an array "
+                f"of shape (k, 3), got {type(task_matrices).__name__}."
+            )
+        self.task_matrices = {}
+        for name, value in task_matrices.items():
+            if not isinstance(name, str) or not name:
+                raise ValueError(
+                    f"task_matrices keys must be non-empty strings, got {name!r}."
+                )
+            if name in _PLANAR_TASK_ROWS:
+                raise ValueError(
+                    f"task_matrices has the key {name!r}, which is a named task "
+                    "space; give the row matrix another name."
+                )
+            self.task_matrices[name] = _check_task_matrix(value, name)
+        # a row-matrix task space reads no single row of forward_kinematics:
+        # its "rows" are the indices of its own coordinates S (x, y, theta)
+        self._task_rows = dict(_PLANAR_TASK_ROWS)
+        for name, S in self.task_matrices.items():
+            self._task_rows[name] = list(range(S.shape[0]))
+
+    def task_matrix(self, task_space):
+        """Row matrix ``S`` of ``task_space``, of shape (k, 3).
+
+        ``r = S (x, y, theta)`` and ``A = S J``; for a named task space the
+        rows of the identity it selects.
+        """
+        rows = self.task_rows(task_space)
+        if task_space in self.task_matrices:
+            return self.task_matrices[task_space].copy()
+        return np.eye(3)[rows]
+
+    def task_coordinates(self, task_space):
+        """Names of the coordinates of ``task_space``.
+
+        ``["x", "theta"]`` for ``"x_theta"``; ``["<name>[0]", ...]`` for a
+        row-matrix task space.
+        """
+        if task_space in self.task_matrices:
+            k = self.task_matrices[task_space].shape[0]
+            return [f"{task_space}[{i}]" for i in range(k)]
+        return super().task_coordinates(task_space)
+
+    def task_position(self, q, task_space):
+        """Task-space coordinates ``r = S (x, y, theta)``, of shape (..., k)."""
+        if task_space in self.task_matrices:
+            return self.forward_kinematics(q) @ self.task_matrices[task_space].T
+        return super().task_position(q, task_space)
+
+    def task_jacobian(self, q, task_space):
+        """Constraint matrix ``A = S J`` of ``task_space``, of shape (..., k, n)."""
+        if task_space in self.task_matrices:
+            return self.task_matrices[task_space] @ self.jacobian(q)
+        return super().task_jacobian(q, task_space)
 
     def joint_positions(self, q):
-        """Positions of the base, the two elbows and the tip, of shape (..., 4, 2)."""
+        """Positions of the base, the elbows and the tip, of shape (..., n + 1, 2)."""
         q = self._check_q(q)
         angles = np.cumsum(q, axis=-1)
         links = self.link_lengths[:, None] * np.stack(
@@ -103,7 +234,7 @@ class PlanarArm(_Plant):
         return np.stack([x, y, angles[..., -1]], axis=-1)
 
     def jacobian(self, q):
-        """``d(x, y, theta) / dq``, of shape (..., 3, 3)."""
+        """``d(x, y, theta) / dq``, of shape (..., 3, n)."""
         q = self._check_q(q)
         angles = np.cumsum(q, axis=-1)
         # joint j moves every link i >= j: sum the link terms from the tip down
@@ -118,39 +249,58 @@ class PlanarArm(_Plant):
     def is_reachable(self, target, task_space, *, margin=0.0):
         """Whether some configuration attains ``target`` in ``task_space``.
 
-        Reachability per task space (``L = l1 + l2 + l3``, ``w`` the wrist,
-        the base of the last link):
+        Reachability per named task space (``L = l1 + ... + ln``; the wrist
+        ``w``, the base of the last link, reaches the annulus
+        ``r_w <= |w| <= L - ln`` of the first ``n - 1`` links, with
+        ``r_w = max(0, l_max - the sum of the other links)`` over those
+        links, ``|l1 - l2|`` on three links):
 
         - ``"x"``, ``"y"``: ``|x| <= L``, ``|y| <= L``; ``"theta"``: always.
         - ``"xy"``: ``r_min <= |(x, y)| <= L`` with
           ``r_min = max(0, 2 max(l) - L)``.
-        - ``"x_theta"``: ``|x - l3 cos theta| <= l1 + l2`` (then a ``y``
-          exists that puts ``w`` in the two-link annulus); ``"y_theta"``
-          likewise with ``y - l3 sin theta``.
-        - ``"xy_theta"``: ``|l1 - l2| <= |w| <= l1 + l2``.
+        - ``"x_theta"``: ``|x - ln cos theta| <= L - ln`` (then a ``y``
+          exists that puts ``w`` in its annulus); ``"y_theta"`` likewise
+          with ``y - ln sin theta``.
+        - ``"xy_theta"``: ``r_w <= |w| <= L - ln``.
+
+        A row-matrix task space has no closed-form rule:
+        :func:`make_planar_arm` draws its targets as ``S p*`` of reachable
+        full poses ``p*`` instead, and this method raises.
 
         Parameters
         ----------
         target : array-like of shape (..., k)
             Targets in the task space's coordinates.
         task_space : str
-            A task-space name.
+            A named task space.
         margin : float, default=0.0
             Required distance from the outer boundary (metres).
 
         Returns
         -------
         reachable : ndarray of bool, of shape (...)
+
+        Raises
+        ------
+        ValueError
+            For a row-matrix task space, or a target of the wrong shape.
         """
         rows = self.task_rows(task_space)
+        if task_space in self.task_matrices:
+            raise ValueError(
+                f"is_reachable has no rule for the row-matrix task space "
+                f"{task_space!r}; make_planar_arm draws its targets as S p* of "
+                "reachable full poses p*."
+            )
         target = np.asarray(target, dtype=np.float64)
         if target.ndim == 0 or target.shape[-1] != len(rows):
             raise ValueError(
                 f"target must be of shape (..., {len(rows)}) for task space "
                 f"{task_space!r}, got shape {target.shape}."
             )
-        l1, l2, l3 = self.link_lengths
-        reach = l1 + l2 + l3
+        last = self.link_lengths[-1]
+        reach = self.link_lengths.sum()
+        wrist_inner, wrist_outer = _annulus(self.link_lengths[:-1])
         values = dict(
             zip(
                 (self.coordinate_names[i] for i in rows),
@@ -168,30 +318,123 @@ class PlanarArm(_Plant):
             return (dist <= reach - margin) & (dist >= inner)
         theta = values["theta"]
         if task_space == "x_theta":
-            return np.abs(values["x"] - l3 * np.cos(theta)) <= l1 + l2 - margin
+            return np.abs(values["x"] - last * np.cos(theta)) <= wrist_outer - margin
         if task_space == "y_theta":
-            return np.abs(values["y"] - l3 * np.sin(theta)) <= l1 + l2 - margin
+            return np.abs(values["y"] - last * np.sin(theta)) <= wrist_outer - margin
         dist = np.hypot(
-            values["x"] - l3 * np.cos(theta), values["y"] - l3 * np.sin(theta)
+            values["x"] - last * np.cos(theta), values["y"] - last * np.sin(theta)
         )
-        return (dist <= l1 + l2 - margin) & (dist >= abs(l1 - l2))
+        return (dist <= wrist_outer - margin) & (dist >= wrist_inner)
+
+    def _reachable_pose(self, pose):
+        """The reachable full pose a drawn ``(x*, y*, theta*)`` stands for.
+
+        With three or more links the draw itself, kept if reachable as a
+        full pose (the ``"xy_theta"`` rule). Two links reach a surface of
+        poses, one ``theta`` per elbow branch at each reachable ``(x, y)``:
+        ``(x*, y*)`` is kept if reachable, and ``theta*`` replaced by the
+        orientation, of either branch and any number of turns, nearest it.
+
+        Returns
+        -------
+        pose : ndarray of shape (n, 3)
+        reachable : ndarray of bool, of shape (n,)
+        """
+        if self.n_joints > 2:
+            return pose, self.is_reachable(pose, "xy_theta")
+        l1, l2 = self.link_lengths
+        x, y, theta = pose.T
+        reachable = self.is_reachable(pose[:, :2], "xy")
+        cos_elbow = np.clip((x**2 + y**2 - l1**2 - l2**2) / (2 * l1 * l2), -1, 1)
+        best = np.full(len(pose), np.inf)
+        out = pose.copy()
+        for elbow in (np.arccos(cos_elbow), -np.arccos(cos_elbow)):
+            shoulder = np.arctan2(y, x) - np.arctan2(
+                l2 * np.sin(elbow), l1 + l2 * np.cos(elbow)
+            )
+            branch = shoulder + elbow
+            branch += 2 * np.pi * np.round((theta - branch) / (2 * np.pi))
+            closer = np.abs(branch - theta) < best
+            best = np.where(closer, np.abs(branch - theta), best)
+            out[closer, 2] = branch[closer]
+        return out, reachable
 
     def __repr__(self):
-        return f"PlanarArm(link_lengths={self.link_lengths.tolist()!r})"
+        args = f"link_lengths={self.link_lengths.tolist()!r}"
+        if self.task_matrices:
+            matrices = {name: S.tolist() for name, S in self.task_matrices.items()}
+            args += f", task_matrices={matrices!r}"
+        return f"PlanarArm({args})"
+
+
+def _parse_task_spaces(task_spaces):
+    """Names in order and the row matrices, from ``task_spaces``.
+
+    A str is one named task space; a dict maps names to row matrices; in a
+    sequence each item is a name or a row matrix, the matrix at position
+    ``i`` named ``"rows<i>"``.
+    """
+    if isinstance(task_spaces, str):
+        return [task_spaces], {}
+    if isinstance(task_spaces, Mapping):
+        return list(task_spaces), dict(task_spaces)
+    names, matrices = [], {}
+    for i, space in enumerate(task_spaces):
+        if isinstance(space, str):
+            names.append(space)
+        else:
+            names.append(f"rows{i}")
+            matrices[f"rows{i}"] = space
+    return names, matrices
+
+
+def _per_joint(value, name, n_joints, default):
+    """A per-joint parameter in degrees; None gives ``default(n_joints)``."""
+    if value is None:
+        value = default(n_joints)
+    return np.deg2rad(_check_vector(value, name, n_joints))
+
+
+def _default_attractor_deg(n_joints):
+    # the paper's (10, -10, 10), continued with alternating signs
+    return 10.0 * (-1.0) ** np.arange(n_joints)
+
+
+def _default_start_low_deg(n_joints):
+    # the paper's (0, 90, 0): the second joint bent, away from the straight arm
+    low = np.zeros(n_joints)
+    low[1] = 90.0
+    return low
+
+
+def _default_start_high_deg(n_joints):
+    return _default_start_low_deg(n_joints) + 10.0
 
 
 def _draw_reachable(rng, arm, task_space, n, ranges, max_rounds=1000):
-    """Draw ``n`` reachable targets of ``task_space`` by rejection."""
+    """Draw ``n`` reachable targets of ``task_space`` by rejection.
+
+    Each round draws full poses ``(x*, y*, theta*)`` from ``ranges``; a named
+    task space keeps its coordinates of the pose if they are reachable, a
+    row-matrix one ``S p*`` of the reachable pose ``p*`` the draw stands for
+    (:meth:`PlanarArm._reachable_pose`).
+    """
     rows = arm.task_rows(task_space)
+    matrix = arm.task_matrices.get(task_space)
     targets = np.empty((n, len(rows)))
     missing = np.arange(n)
     for _ in range(max_rounds):
         draw = np.column_stack(
             [rng.uniform(lo, hi, size=len(missing)) for lo, hi in ranges]
         )
-        draw = draw[:, rows]
-        targets[missing] = draw
-        missing = missing[~arm.is_reachable(draw, task_space)]
+        if matrix is None:
+            draw = draw[:, rows]
+            targets[missing] = draw
+            missing = missing[~arm.is_reachable(draw, task_space)]
+        else:
+            pose, reachable = arm._reachable_pose(draw)
+            targets[missing] = pose @ matrix.T
+            missing = missing[~reachable]
         if missing.size == 0:
             return targets
     raise ValueError(
@@ -208,21 +451,21 @@ def make_planar_arm(
     *,
     task_spaces=("xy", "x_theta", "y_theta"),
     link_lengths=(1.0, 1.0, 1.0),
-    attractor_deg=(10.0, -10.0, 10.0),
+    attractor_deg=None,
     beta=1.0,
     task_gain=1.0,
     x_range=(-1.0, 1.0),
     y_range=(0.0, 2.0),
     theta_range_deg=(0.0, 180.0),
-    start_low_deg=(0.0, 90.0, 0.0),
-    start_high_deg=(10.0, 100.0, 10.0),
+    start_low_deg=None,
+    start_high_deg=None,
     dt=0.02,
     noise=0.0,
     random_state=None,
     return_X_y=False,
     as_frame=False,
 ):
-    """Generate the paper's planar three-link arm data (section IV-B).
+    """Generate planar-arm data: by default the paper's three-link arm (IV-B).
 
     In each task space ``n_trajectories`` trajectories of ``n_steps`` samples
     are simulated at ``1 / dt`` Hz. Each starts from
@@ -234,8 +477,11 @@ def make_planar_arm(
         u = J^+ b + (I - J^+ J) pi(q),   pi(q) = beta (q0 - q),
         q <- q + u dt,
 
-    ``J`` the task space's rows of the Jacobian and ``q0 = attractor_deg``.
-    States are joint angles in radians, actions joint velocities in rad/s.
+    ``J`` the task space's constraint rows (rows of the Jacobian, or their
+    combinations ``S J`` for a row-matrix task space) and
+    ``q0 = attractor_deg``. States are joint angles in radians, actions
+    joint velocities in rad/s. The arm has as many joints as
+    ``link_lengths`` has links.
 
     Parameters
     ----------
@@ -243,12 +489,20 @@ def make_planar_arm(
         Trajectories per task space.
     n_steps : int, default=40
         Samples per trajectory.
-    task_spaces : str or sequence of str, default=("xy", "x_theta", "y_theta")
-        The task spaces, one group each; see :class:`PlanarArm` for the names.
-    link_lengths : array-like of shape (3,), default=(1.0, 1.0, 1.0)
-        Link lengths in metres.
-    attractor_deg : array-like of shape (3,), default=(10.0, -10.0, 10.0)
-        The policy's rest posture ``q0``, in degrees.
+    task_spaces : str, sequence or dict, default=("xy", "x_theta", "y_theta")
+        The task spaces, one group each: a name (see :class:`PlanarArm`), a
+        sequence whose items are names or row matrices of shape (k, 3)
+        (``r = S (x, y, theta)``, ``A = S J``; the matrix at position ``i``
+        is named ``"rows<i>"``), or a dict from names of your choice to row
+        matrices. The names are the ``groups`` labels; ``data.plant`` knows
+        the matrices (:meth:`PlanarArm.task_matrix`). No task space may
+        have more coordinates than the arm has joints.
+    link_lengths : array-like of shape (n_joints,), default=(1.0, 1.0, 1.0)
+        Link lengths in metres; two or more links.
+    attractor_deg : array-like of shape (n_joints,), default=None
+        The policy's rest posture ``q0``, in degrees. None means the
+        paper's ``(10, -10, 10)`` on three links, and in general 10 degrees
+        with alternating signs, ``(10, -10, 10, -10, ...)``.
     beta : float, default=1.0
         Policy gain, 1/s.
     task_gain : float, default=1.0
@@ -257,9 +511,13 @@ def make_planar_arm(
         Intervals of the position targets, metres.
     theta_range_deg : (float, float), default=(0.0, 180.0)
         Interval of the orientation targets, degrees.
-    start_low_deg, start_high_deg : array-like of shape (3,), \
-default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
-        Bounds of the uniform start postures, degrees.
+    start_low_deg, start_high_deg : array-like of shape (n_joints,), \
+default=None
+        Bounds of the uniform start postures, degrees. None means the
+        paper's ``(0, 90, 0)`` and ``(10, 100, 10)`` on three links, and in
+        general every joint in ``[0, 10]`` but the second in ``[90, 100]``
+        (the bent elbow keeps the arm away from its straight, singular
+        posture).
     dt : float, default=0.02
         Time step in seconds.
     %(noise)s
@@ -272,7 +530,10 @@ default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
     %(bunch)s
 
         ``groups`` are the task-space names, ``feature_names``
-        ``["q1", "q2", "q3"]`` and ``target_names`` ``["dq1", "dq2", "dq3"]``.
+        ``["q1", ..., "qn"]`` and ``target_names`` ``["dq1", ..., "dqn"]``.
+        ``params`` records the task spaces by name and, if there are any,
+        the row matrices in ``params["task_matrices"]`` (a dict from name to
+        nested lists).
 
     (X, U, groups) : tuple
         With ``return_X_y=True``.
@@ -293,6 +554,15 @@ default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
     random draws are, in order, per task space: start postures, then targets
     (with redraws), then the noise.
 
+    A row-matrix task space's target is ``r* = S p*`` for a full pose
+    ``p* = (x*, y*, theta*)`` drawn from the same ranges and redrawn until
+    the arm can attain it (three or more links: the ``"xy_theta"`` rule of
+    :meth:`PlanarArm.is_reachable`; two links, whose poses form a surface:
+    ``(x*, y*)`` reachable, and ``theta*`` replaced by the nearest
+    orientation the arm has there). So every target is reachable, as in
+    the tilted task frames of :func:`make_kuka_lwr`, which express a drawn
+    point in the task frame.
+
     References
     ----------
     .. [1] C. Towell, M. Howard and S. Vijayakumar, "Learning nullspace
@@ -306,13 +576,33 @@ default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
     ((4800, 3), (4800, 2, 3))
     >>> sorted(set(data.groups.tolist()))
     ['x_theta', 'xy', 'y_theta']
+
+    A two-link arm in the task space ``x`` and along a tilted row:
+
+    >>> import numpy as np
+    >>> tilted = np.array([[1.0, 1.0, 0.0]]) / np.sqrt(2)
+    >>> data = make_planar_arm(10, 20, task_spaces=["x", tilted],
+    ...                        link_lengths=(1.0, 0.8), random_state=0)
+    >>> data.X.shape, data.task_spaces
+    ((400, 2), ['x', 'rows1'])
     """
     rng = check_random_state(random_state)
     n_trajectories = _check_count(n_trajectories, "n_trajectories")
     n_steps = _check_count(n_steps, "n_steps")
-    arm = PlanarArm(link_lengths)
-    task_spaces = _check_task_spaces(task_spaces, arm)
-    attractor = np.deg2rad(_check_vector(attractor_deg, "attractor_deg", 3))
+    names, matrices = _parse_task_spaces(task_spaces)
+    arm = PlanarArm(link_lengths, task_matrices=matrices)
+    n_joints = arm.n_joints
+    task_spaces = _check_task_spaces(names, arm)
+    for space in task_spaces:
+        k = len(arm.task_rows(space))
+        if k > n_joints:
+            raise ValueError(
+                f"task space {space!r} has {k} coordinates, more than the "
+                f"{n_joints} joints of the arm can track."
+            )
+    attractor = _per_joint(
+        attractor_deg, "attractor_deg", n_joints, _default_attractor_deg
+    )
     beta = _check_scalar(beta, "beta")
     task_gain = _check_scalar(task_gain, "task_gain")
     ranges = [
@@ -320,8 +610,12 @@ default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
         _check_interval(y_range, "y_range"),
         np.deg2rad(_check_interval(theta_range_deg, "theta_range_deg")),
     ]
-    start_low = np.deg2rad(_check_vector(start_low_deg, "start_low_deg", 3))
-    start_high = np.deg2rad(_check_vector(start_high_deg, "start_high_deg", 3))
+    start_low = _per_joint(
+        start_low_deg, "start_low_deg", n_joints, _default_start_low_deg
+    )
+    start_high = _per_joint(
+        start_high_deg, "start_high_deg", n_joints, _default_start_high_deg
+    )
     if np.any(start_low > start_high):
         raise ValueError("start_low_deg must not exceed start_high_deg.")
     dt = _check_scalar(dt, "dt", low=0.0, strict=True)
@@ -331,7 +625,9 @@ default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
 
     starts, targets, gains = [], [], []
     for space in task_spaces:
-        starts.append(rng.uniform(start_low, start_high, size=(n_trajectories, 3)))
+        starts.append(
+            rng.uniform(start_low, start_high, size=(n_trajectories, n_joints))
+        )
         targets.append(_draw_reachable(rng, arm, space, n_trajectories, ranges))
         gains.append(np.full(n_trajectories, task_gain))
     data = _simulate_groups(
@@ -356,10 +652,28 @@ default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
         noise=noise,
         random_state=random_state,
     )
+    if arm.task_matrices:
+        params["task_matrices"] = {
+            name: S.tolist() for name, S in arm.task_matrices.items()
+        }
     n_samples = len(data["X"])
+    links = _NUMBER_WORDS.get(n_joints, str(n_joints))
+    title = f"Planar {links}-link arm nullspace data"
+    if n_joints == 3:
+        title += " (Towell et al. 2010, section IV-B)"
+    matrices_line = ""
+    if arm.task_matrices:
+        matrices_line = (
+            "Row-matrix task spaces (r = S (x, y, theta), A = S J): "
+            + "; ".join(
+                f"{name} S = {np.round(S, 4).tolist()}"
+                for name, S in arm.task_matrices.items()
+            )
+            + ".\n"
+        )
     descr = (
-        "Planar three-link arm nullspace data (Towell et al. 2010, section IV-B)\n"
-        "-----------------------------------------------------------------------\n"
+        f"{title}\n"
+        f"{'-' * len(title)}\n"
         f"{n_samples} samples = {len(task_spaces)} task spaces {task_spaces} x "
         f"{n_trajectories} trajectories x {n_steps} steps at {1 / dt:g} Hz.\n"
         f"States q (rad), actions dq (rad/s); links {arm.link_lengths.tolist()} m.\n"
@@ -370,11 +684,12 @@ default=(0.0, 90.0, 0.0) and (10.0, 100.0, 10.0)
         "deg, reachable only; start q ~ "
         f"U[{list(params['start_low_deg'])}, {list(params['start_high_deg'])}] deg; "
         f"noise = {noise}.\n"
+        f"{matrices_line}"
     )
     return _finish(
         data,
-        feature_names=["q1", "q2", "q3"],
-        target_names=["dq1", "dq2", "dq3"],
+        feature_names=[f"q{i}" for i in range(1, n_joints + 1)],
+        target_names=[f"dq{i}" for i in range(1, n_joints + 1)],
         task_spaces=task_spaces,
         plant=arm,
         policy=policy,
