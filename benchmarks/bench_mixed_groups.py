@@ -37,6 +37,7 @@ stamped with the commit.
 
 import argparse
 import os
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -122,13 +123,13 @@ def run_instance(plant, seed, noise):
     return out
 
 
-def write_markdown(frame, path, *, wall):
+def write_markdown(frame, path, *, wall, command):
     lines = [
         "# Warning for groups that are not one constraint family",
         "",
         commit_line(frame["commit"].iloc[0]),
         "",
-        "Produced by `python benchmarks/bench_mixed_groups.py` "
+        f"Produced by `{command}` "
         f"({frame.seed.nunique()} instances per plant and noise; {wall:.0f} s). "
         "Step 1 warns when a group's training E1 exceeds "
         f"{MIXED_GROUP_ERROR} of its fitted component's energy. Rate: the "
@@ -179,7 +180,10 @@ def main(argv=None):
     frame["commit"] = source_stamp()
     frame.to_csv(args.out_dir / "mixed_groups.csv", index=False)
     wall = time.perf_counter() - start
-    write_markdown(frame, args.out_dir / "mixed_groups.md", wall=wall)
+    command = " ".join(
+        ["python benchmarks/bench_mixed_groups.py", *(argv or sys.argv[1:])]
+    )
+    write_markdown(frame, args.out_dir / "mixed_groups.md", wall=wall, command=command)
     print((args.out_dir / "mixed_groups.md").read_text())
     return frame
 
