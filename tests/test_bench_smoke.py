@@ -291,3 +291,19 @@ def test_bench_generalisation_smoke(tmp_path):
 
     with Image.open(tmp_path / "generalisation.png") as png:
         assert stamp in png.text["Source"]
+
+
+def test_bench_mixed_groups_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_mixed_groups.py")
+    before = bench.source_stamp()
+    frame = bench.main(
+        ["--n-instances", "1", "--plants", "toy", "--noise", "0", "--n-jobs", "1"]
+        + ["--out-dir", str(tmp_path)]
+    )
+    assert set(frame.kind) == {"one task space", "two task spaces", "random per sample"}
+    one = frame[frame.kind == "one task space"]
+    assert len(one) == 3 and not one.warned.any()
+    # A new random constraint at every sample is not one constraint family.
+    assert frame[frame.kind == "random per sample"].warned.all()
+    csv = tmp_path / "mixed_groups.csv"
+    _assert_stamped(before, bench, (tmp_path / "mixed_groups.md").read_text(), [csv])
