@@ -6,8 +6,10 @@ leading axes of ``q`` of shape (..., n_joints)) and a generator returning a
 
 - :class:`ToySystem` and :func:`make_toy`: a point in the plane under 1-D
   linear constraints (paper section IV-A);
-- :class:`PlanarArm` and :func:`make_planar_arm`: a planar three-link arm
-  with task spaces such as ``"xy"``, ``"x_theta"``, ``"y_theta"`` (IV-B);
+- :class:`PlanarArm` and :func:`make_planar_arm`: a planar arm, three links
+  by default as in the paper (IV-B), any number from two, with task spaces
+  such as ``"xy"``, ``"x_theta"``, ``"y_theta"`` or rows ``S J`` of its
+  Jacobian given as matrices;
 - :class:`KukaLWR` and :func:`make_kuka_lwr`: the 7-DOF KUKA LWR-III with
   task spaces such as ``"xyz"``, ``"xy_thetax"`` (IV-C);
 - :class:`DrawingSurface` and :func:`make_surface_drawing`: a fingertip
