@@ -23,6 +23,9 @@ pytestmark = pytest.mark.paper
 
 RESULTS = Path(__file__).resolve().parents[2] / "paper" / "results"
 RTOL = 1e-4
+# Normalised errors at rounding level (step 2 given the true N: 1e-27) have
+# no relative precision.
+ATOL = 1e-12
 
 
 def _compare(rows, committed, keys, metrics):
@@ -34,7 +37,7 @@ def _compare(rows, committed, keys, metrics):
         assert len(match) == 1, f"no single committed row for {row['method']}"
         for metric in metrics:
             np.testing.assert_allclose(
-                row[metric], match.iloc[0][metric], rtol=RTOL, err_msg=metric
+                row[metric], match.iloc[0][metric], rtol=RTOL, atol=ATOL, err_msg=metric
             )
 
 
