@@ -14,6 +14,19 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
+_HAVE_ROBOTS = all(
+    importlib.util.find_spec(name) is not None for name in ("pinocchio", "pybullet")
+)
+
+
+def _needs_robots(block):
+    """Whether a snippet needs the robots extra (pinocchio, pybullet)."""
+    return any(
+        name in block
+        for name in ("pybullet", "FrameJacobian", "make_urdf_arm", "URDFArm", "urdf")
+    )
+
+
 @cache
 def _run_snippets(path):
     """Execute a document's ``python`` blocks in order, in one namespace (once)."""
@@ -27,6 +40,8 @@ def _run_snippets(path):
                 and importlib.util.find_spec("distributed") is None
             ):
                 pytest.skip("the Dask snippet needs the dask extra")
+            if _needs_robots(block) and not _HAVE_ROBOTS:
+                continue  # the robots extra is optional; the rest still runs
             exec(compile(block, str(path), "exec"), namespace)
     return blocks, namespace
 
