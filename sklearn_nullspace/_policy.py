@@ -54,8 +54,6 @@ from sklearn.utils.validation import (
 from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._lm import (
     CHUNK_SIZE,
-    khatri_rao_gram,
-    khatri_rao_rhs,
     khatri_rao_rows,
     pack_symmetric,
     symmetric_index,
@@ -127,12 +125,12 @@ def consistent_least_squares(
 class _ConsistentFactor:
     """SVD of the CCL design (:func:`consistent_least_squares`), solvable for any alpha.
 
-    ``gram=True`` takes the eigendecomposition of the normal equations
-    instead of the TSQR factor: half the flops (a symmetric rank-k update
-    against a QR), for designs conditioned well enough that squaring the
-    condition number costs nothing, such as a local model's ``(x - c, 1)``.
-    Its singular values are cut at ``max(rcond, 1e-7)`` relative: below
-    about 1e-8, squaring leaves them to round-off.
+    :meth:`from_gram` makes it from the normal equations instead of the
+    TSQR factor, for designs conditioned well enough that squaring the
+    condition number costs nothing, such as a local model's ``(x - c, 1)``
+    (:func:`_local_factors`). Its singular values are cut at
+    ``max(rcond, 1e-7)`` relative: below about 1e-8, squaring leaves them to
+    round-off.
 
     ``rows`` (a :class:`_ProjectedRows`) replaces the one row per sample,
     ``kron(v_hat_n, f_n)`` with target ``||v_n||``, by the rows of the
@@ -148,7 +146,6 @@ class _ConsistentFactor:
         weights=None,
         rcond=1e-12,
         chunk_size=CHUNK_SIZE,
-        gram=False,
         rows=None,
     ):
         n, self.d = V.shape
@@ -166,33 +163,22 @@ class _ConsistentFactor:
             n_eff = float(len(norms) if weights is None else np.sum(weights))
         w = np.ones(len(norms)) if weights is None else weights
         self.total = float(w @ norms**2)
-        if gram:
-            # sum_n w_n kron(v_hat v_hat^T, f f^T) = V S^2 V^T,
-            # and U^T z = S^-1 V^T A^T t.
-            eig, vecs = np.linalg.eigh(
-                khatri_rao_gram(directions, features, weights, chunk_size=chunk_size)
-            )
-            svals, Vt = np.sqrt(np.clip(eig, 0.0, None)), vecs.T
-            rhs = Vt @ khatri_rao_rhs(directions, features, norms, weights).ravel()
-            proj = rhs / np.where(svals > 0, svals, 1.0)
-            rcond = max(rcond, 1e-7)
-        else:
-            sw = np.sqrt(w)
-            feature_rows = (
-                features
-                if callable(features)
-                else (lambda start, stop: features[start:stop])
-            )
-            R, z = triangular_factor(
-                lambda start, stop: khatri_rao_rows(
-                    directions[start:stop] * sw[start:stop, None],
-                    feature_rows(start, stop),
-                ),
-                norms * sw,
-                chunk_size=chunk_size,
-            )
-            U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
-            proj = U_r.T @ z
+        sw = np.sqrt(w)
+        feature_rows = (
+            features
+            if callable(features)
+            else (lambda start, stop: features[start:stop])
+        )
+        R, z = triangular_factor(
+            lambda start, stop: khatri_rao_rows(
+                directions[start:stop] * sw[start:stop, None],
+                feature_rows(start, stop),
+            ),
+            norms * sw,
+            chunk_size=chunk_size,
+        )
+        U_r, svals, Vt = np.linalg.svd(R, full_matrices=False)
+        proj = U_r.T @ z
         keep = svals > rcond * max(svals.max(initial=0.0), np.finfo(float).tiny)
         self.svals, self.proj, self.Vt = svals[keep], proj[keep], Vt[keep]
         self.m = Vt.shape[1] // self.d

@@ -67,9 +67,14 @@ def test_ccl_features_by_blocks():
 
 @pytest.mark.parametrize("alpha", [1e-6, "gcv"])
 def test_ccl_normal_equations_match_the_tsqr_factor(alpha):
-    # The local models' path (gram=True) must give the TSQR solution of a
-    # well-conditioned weighted design, GCV's choice included.
-    from sklearn_nullspace._policy import _ConsistentFactor
+    # The local models' path (normal equations, all models in one pass) must
+    # give the TSQR solution of a well-conditioned weighted design, GCV's
+    # choice included: one model centred at the origin has f = (x, 1).
+    from sklearn_nullspace._policy import (
+        _ConsistentFactor,
+        _DirectionRows,
+        _local_factors,
+    )
 
     rng = np.random.default_rng(5)
     X = rng.uniform(-1, 1, size=(700, 3))
@@ -77,9 +82,8 @@ def test_ccl_normal_equations_match_the_tsqr_factor(alpha):
     V = rng.normal(size=(700, 3)) + X @ rng.normal(size=(3, 3))
     w = np.exp(-np.sum(X**2, axis=1))
     qr_coef, qr_alpha = _ConsistentFactor(F, V, w, chunk_size=128).solve(alpha)
-    gram_coef, gram_alpha = _ConsistentFactor(F, V, w, chunk_size=128, gram=True).solve(
-        alpha
-    )
+    (factor,) = _local_factors(X, np.zeros((1, 3)), w[:, None], _DirectionRows(V))
+    gram_coef, gram_alpha = factor.solve(alpha)
     np.testing.assert_allclose(gram_alpha, qr_alpha, rtol=1e-8)
     np.testing.assert_allclose(gram_coef, qr_coef, rtol=1e-9, atol=1e-12)
 
