@@ -49,9 +49,13 @@ recorded in the CSV's ``plant`` column):
 Methods, per instance:
 
 - ``default``: ``TwoStepNullspaceLearner(NullspaceComponentRegressor(
-  random_state=seed), ConstraintConsistentPolicy(random_state=seed))``, every
-  setting at its default (the policy's seed only makes the k-means of step 2
-  repeatable; the learner's own default leaves it unseeded);
+  random_state=seed), ConstraintConsistentPolicyCV(random_state=seed))``,
+  every setting at its default (the learner's own default step 2, which it
+  seeds with step 1's ``random_state``): step 2's relative ridge chosen by
+  holding out one task space at a time;
+- ``gcv``: the same with ``ConstraintConsistentPolicy(random_state=seed)``,
+  the default before ``ConstraintConsistentPolicyCV`` (GCV's ridge): the
+  "before" of the default, in the same run;
 - ``constraint``: the same with ``constraint=TaskConstraintEstimator(rows,
   random_state=seed)``, ``rows`` the plant's candidate rows: ``None`` (the
   identity) for the toy, the ``(x, y, theta)`` Jacobian for the planar arms,
@@ -63,6 +67,10 @@ Methods, per instance:
   ``paper.kuka.SIGMA2``);
 - ``ccl``: ``ConstraintConsistentPolicy(random_state=seed)`` fitted on the raw
   actions (the paper's eq. 5 baseline, valid only without task motion);
+- ``step1_best``: ``ConstraintConsistentPolicy`` fitted on step 1's own
+  components with the best ridge of the oracle's grid (below), judged on
+  the held-out truth: the best any ridge selection can do with step 1's
+  components, the yardstick of the defaults issue's first target;
 - ``oracle``: the default step 2 fitted on the true nullspace components of
   the training samples (at their observed states), with the ridge
   ``alpha = rel * trace(Phi^T Phi) / (d m)`` (the mean eigenvalue of the
@@ -115,6 +123,7 @@ from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
     LocalLinearRegressor,
     NullspaceComponentRegressor,
     RBFFeatures,
@@ -147,8 +156,8 @@ from paper import planar as paper_planar  # noqa: E402
 from paper import toy as paper_toy  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4", "lwr7")
-METHODS = ("default", "constraint", "direct", "ccl", "oracle")
-TWO_STEP = ("default", "constraint")
+METHODS = ("default", "constraint", "gcv", "direct", "ccl", "step1_best", "oracle")
+TWO_STEP = ("default", "constraint", "gcv")
 #: trajectories x steps per task space (constraint for the toy)
 SIZES = {
     "toy": (40, 40),
@@ -361,8 +370,8 @@ def _timed(fit):
     return result, time.perf_counter() - start
 
 
-def _oracle(X, ns, seed, test):
-    """Step 2 on the true components, the best ridge of the relative grid.
+def _best_ridge(X, ns, seed, test):
+    """Step 2 on the components ``ns``, the best ridge of the relative grid.
 
     Returns the fitted policy, its relative ridge and the time of the
     whole grid.
@@ -446,10 +455,13 @@ def run_instance(family, instance, noise, seed, sizes):
             constraint = TaskConstraintEstimator(
                 candidate_rows(data), random_state=model_seed
             )
+        policy = (
+            ConstraintConsistentPolicy(random_state=model_seed)
+            if method == "gcv"
+            else ConstraintConsistentPolicyCV(random_state=model_seed)
+        )
         learner = TwoStepNullspaceLearner(
-            FrozenEstimator(step1),
-            ConstraintConsistentPolicy(random_state=model_seed),
-            constraint=constraint,
+            FrozenEstimator(step1), policy, constraint=constraint
         )
         _, seconds = _timed(lambda learner=learner: learner.fit(X, U, g))
         fallbacks = getattr(learner, "constraint_fallback_", None)
@@ -462,6 +474,7 @@ def run_instance(family, instance, noise, seed, sizes):
                 test.ns, learner.predict_nullspace(test.X, test.groups)
             ),
             fallbacks=np.nan if fallbacks is None else int(np.sum(fallbacks)),
+            rel_alpha=(np.nan if method == "gcv" else float(learner.policy_.alpha_)),
         )
     for method, estimator in (
         ("direct", make_direct(model_seed)),
@@ -469,14 +482,18 @@ def run_instance(family, instance, noise, seed, sizes):
     ):
         _, seconds = _timed(lambda est=estimator: est.fit(X, U))
         record(method, estimator.predict(test.X), estimator.predict(fresh.X), seconds)
-    oracle, rel_alpha, seconds = _oracle(X, data.ns[train], model_seed, test)
-    record(
-        "oracle",
-        oracle.predict(test.X),
-        oracle.predict(fresh.X),
-        seconds,
-        oracle_rel_alpha=rel_alpha,
-    )
+    for method, components in (
+        ("step1_best", step1.predict(X, groups=g)),
+        ("oracle", data.ns[train]),
+    ):
+        best, rel_alpha, seconds = _best_ridge(X, components, model_seed, test)
+        record(
+            method,
+            best.predict(test.X),
+            best.predict(fresh.X),
+            seconds,
+            rel_alpha=rel_alpha,
+        )
     return rows
 
 
@@ -506,7 +523,7 @@ def write_markdown(frame, path, *, stamp, sizes, wall, argv):
     noises = sorted(frame.noise.unique())
     n_instances = frame.groupby("family").instance.nunique()
     lines = [
-        "# Generalisation to new plants: today's defaults",
+        "# Generalisation to new plants: the defaults",
         "",
         commit_line(stamp),
         "",
@@ -569,20 +586,67 @@ def write_markdown(frame, path, *, stamp, sizes, wall, argv):
                     f"{_g(m.fit_seconds.median())} |"
                 )
         con = frame[(frame.family == family) & (frame.method == "constraint")]
-        orc = frame[(frame.family == family) & (frame.method == "oracle")]
-        rel = orc.oracle_rel_alpha.value_counts().sort_index()
         lines += [
             "",
             f"`constraint` fell back to step 1's components in "
             f"{int(con.fallbacks.sum())} of {int(con.n_task_spaces.sum())} task "
-            "spaces. The oracle's relative ridge: "
-            + ", ".join(f"{a:.0e} ({n})" for a, n in rel.items())
-            + ".",
+            "spaces. Relative ridges chosen (all noise levels):",
         ]
+        for method in ("default", "constraint", "step1_best", "oracle"):
+            sel = frame[(frame.family == family) & (frame.method == method)]
+            rel = sel.rel_alpha.dropna().value_counts().sort_index()
+            lines.append(
+                f"- `{method}`: " + ", ".join(f"{a:.0e} ({n})" for a, n in rel.items())
+            )
+    lines += ["", *target_lines(frame)]
     lines.append("")
     text = "\n".join(lines)
     path.write_text(text)
     return text
+
+
+def target_lines(frame):
+    """The defaults issue's targets on this bench (no noise, held-out nUPE)."""
+    lines = [
+        "## Targets (defaults only, held-out trajectories, no noise)",
+        "",
+        "| family | default median <= step1_best median | p90 <= 10x median | "
+        "beats direct in >= 95 % | fit time <= 2x gcv's | stretch: <= max(2x "
+        "oracle, 1e-2) |",
+        "|---|---|---|---|---|---|",
+    ]
+    clean = frame[frame.noise == 0]
+    for family in [f for f in FAMILIES if f in set(clean.family)]:
+        sub = clean[clean.family == family]
+
+        def by(method, column="nUPE_heldout", sub=sub):
+            return sub[sub.method == method].set_index("instance")[column]
+
+        default, best = by("default"), by("step1_best")
+        wins = (default < by("direct")).mean()
+        time_ratio = (
+            by("default", "fit_seconds").median() / by("gcv", "fit_seconds").median()
+        )
+        stretch = max(2 * by("oracle").median(), 1e-2)
+        cells = [
+            (
+                default.median() <= best.median(),
+                f"{_g(default.median())} vs {_g(best.median())}",
+            ),
+            (
+                default.quantile(0.9) <= 10 * default.median(),
+                f"{default.quantile(0.9) / default.median():.2g}x",
+            ),
+            (wins >= 0.95, f"{100 * wins:.0f} %"),
+            (time_ratio <= 2, f"{time_ratio:.2g}x"),
+            (default.median() <= stretch, f"{_g(default.median())} vs {_g(stretch)}"),
+        ]
+        lines.append(
+            f"| {family} | "
+            + " | ".join(f"{'met' if ok else 'NOT met'}: {text}" for ok, text in cells)
+            + " |"
+        )
+    return lines
 
 
 def write_figure(frame, path, *, stamp):

@@ -12,13 +12,17 @@ from sklearn_nullspace._basis import LinearFeatures, RBFFeatures
 from sklearn_nullspace._constraint import TaskConstraintEstimator
 from sklearn_nullspace._local import LocalLinearRegressor
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
-from sklearn_nullspace._policy import ConstraintConsistentPolicy
+from sklearn_nullspace._policy import (
+    ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
+)
 from sklearn_nullspace._two_step import TwoStepNullspaceLearner, select_policy_alpha
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ConstraintConsistentPolicy",
+    "ConstraintConsistentPolicyCV",
     "LinearFeatures",
     "LocalLinearRegressor",
     "NullspaceComponentRegressor",

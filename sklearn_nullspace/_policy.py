@@ -44,6 +44,7 @@ import numbers
 
 import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
+from sklearn.model_selection import GroupKFold, LeaveOneGroupOut, check_cv
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import (
     _check_sample_weight,
@@ -67,13 +68,14 @@ from sklearn_nullspace._local import (
 )
 from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
+    check_groups,
     check_targets,
     validate_states,
     validate_states_targets,
 )
 from sklearn_nullspace.metrics import inconsistency_error, total_variance
 
-__all__ = ["ConstraintConsistentPolicy"]
+__all__ = ["ConstraintConsistentPolicy", "ConstraintConsistentPolicyCV"]
 
 # Rows with ||v|| below this fraction of the RMS norm carry no direction.
 _ZERO_NORM = 1e-10
@@ -203,10 +205,24 @@ class _ConsistentFactor:
         factor.total, factor.n_eff = float(total), float(n_eff)
         return factor
 
-    def solve(self, alpha):
-        """Weights ``(d, m)`` and the penalty used (``"gcv"``: chosen here)."""
+    @property
+    def scale(self):
+        """The mean eigenvalue of the normal matrix, ``trace(R^T R) / (d m)``.
+
+        A ridge ``rel * scale`` is relative: the same ``rel`` means the same
+        shrinkage whatever the number of samples, features or outputs.
+        """
+        return float(np.sum(self.svals**2)) / max(self.d * self.m, 1)
+
+    def solve(self, alpha, relative=False):
+        """Weights ``(d, m)`` and the penalty used (``"gcv"``: chosen here).
+
+        ``relative=True`` reads a float ``alpha`` in units of :attr:`scale`.
+        """
         if alpha == "gcv":
             alpha = _gcv_alpha(self.svals, self.proj, self.total, self.n_eff)
+        elif relative:
+            alpha = alpha * self.scale
         coef = self.Vt.T @ (self.proj * self.svals / (self.svals**2 + alpha))
         return coef.reshape(self.d, self.m), float(alpha)
 
@@ -383,21 +399,26 @@ def _check_projections(projections, n_samples, d):
 
 
 def _gcv_alpha(svals, proj, total, n):
-    """Ridge penalty minimising ``n RSS / (n - dof)^2`` over a log grid.
+    """Ridge penalty minimising ``n RSS / (n - dof)^2`` over a log grid."""
+    if svals.size == 0:
+        return 0.0
+    grid = svals.max() ** 2 * np.logspace(-16, 0, 65)
+    return float(grid[np.argmin(_gcv(svals, proj, total, n, grid))])
+
+
+def _gcv(svals, proj, total, n, alphas):
+    """Generalised cross-validation ``n RSS / (n - dof)^2`` of each ridge.
 
     With ``R = U S V^T`` and ``p = U^T z``, the residual sum of squares of the
     ridge solution is ``total - ||p||^2 + sum (alpha / (s^2 + alpha))^2 p^2``
     and its degrees of freedom ``sum s^2 / (s^2 + alpha)``.
     """
-    if svals.size == 0:
-        return 0.0
-    grid = svals.max() ** 2 * np.logspace(-16, 0, 65)
+    alphas = np.asarray(alphas, dtype=np.float64)
     outside = max(total - float(proj @ proj), 0.0)
-    shrink = grid[:, None] / (svals**2 + grid[:, None])
+    shrink = alphas[:, None] / (svals**2 + alphas[:, None])
     rss = outside + ((shrink * proj) ** 2).sum(axis=1)
     dof = (1.0 - shrink).sum(axis=1)
-    gcv = n * rss / np.maximum(n - dof, 1.0) ** 2
-    return float(grid[np.argmin(gcv)])
+    return n * rss / np.maximum(n - dof, 1.0) ** 2
 
 
 class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -559,75 +580,101 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
             X, y, sample_weight, [self.alpha], projections=projections
         )[0]
 
-    def _fit_path(self, X, y, sample_weight, alphas, projections=None):
+    def _fit_path(
+        self,
+        X,
+        y,
+        sample_weight,
+        alphas,
+        projections=None,
+        *,
+        relative=False,
+        layout=None,
+    ):
         """Fitted estimators, one per ridge penalty in ``alphas``.
 
         The first is ``self``, the others shallow copies sharing its basis
-        (and, for ``"parametric"``, one factorisation of the design: each
-        extra penalty costs one small solve, which is what makes
-        :func:`select_policy_alpha` cheap).
+        (and one factorisation of the design: each extra penalty costs one
+        small solve, which is what makes choosing the ridge cheap).
+        ``relative=True`` reads the penalties in units of the normal matrix's
+        mean eigenvalue (:attr:`_ConsistentFactor.scale`). ``layout`` is a
+        basis already fitted (``"parametric"``) or the local models' centres
+        (``"local_linear"``), as :meth:`_layout` returns, shared by the
+        folds of a cross-validation.
         """
         self._validate_params()
         X, V, self._y_1d = validate_states_targets(self, X, y)
         w = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
+        X, V, w, rows = self._problem(X, V, w, projections)
+        if layout is None:
+            layout = self._layout(X)
+        path = []
+        if self.model == "parametric":
+            self.basis_ = layout
+            # Features made block by block inside the factorisation: memory
+            # stays at one block, whatever the number of samples.
+            factor = _ConsistentFactor(
+                lambda start, stop: layout.transform(X[start:stop]), V, w, rows=rows
+            )
+            for k, alpha in enumerate(alphas):
+                est = self if k == 0 else copy.copy(self)
+                est.coef_, est.alpha_ = factor.solve(alpha, relative)
+                path.append(est)
+            return path
+        self.centers_ = layout
+        weights = receptive_weights(X, layout, self.sigma2) * w[:, None]
+        factors = _local_factors(
+            X, layout, weights, _DirectionRows(V) if rows is None else rows
+        )
+        for k, alpha in enumerate(alphas):
+            est = self if k == 0 else copy.copy(self)
+            fits = [factor.solve(alpha, relative) for factor in factors]
+            est.local_coefs_ = np.stack([coef for coef, _ in fits])
+            est.alpha_ = np.array([a for _, a in fits])
+            path.append(est)
+        return path
+
+    def _problem(self, X, V, w, projections):
+        """The samples that carry something, their weights and (projected) rows.
+
+        Returns ``X``, ``V`` and ``w`` of the kept samples and the
+        :class:`_ProjectedRows` of the projected objective (``None``
+        without ``projections``); sets ``n_dropped_``.
+        """
         if not np.any(w > 0):
             raise ValueError("sample_weight is zero for every sample: nothing to fit.")
         if projections is not None:
             rows, informative, w = self._projected_problem(projections, V, w)
             self.n_dropped_ = int((~informative).sum())
-            X, V = X[informative], V[informative]
-        else:
-            rows = None
-            norms = np.linalg.norm(V, axis=1)
-            rms = np.sqrt(np.mean(norms**2))
-            if rms == 0:
-                raise ValueError(
-                    "all targets Y are zero: they carry no direction to learn a "
-                    "policy from."
-                )
-            informative = (norms > _ZERO_NORM * rms) & (w > 0)
-            self.n_dropped_ = int((~informative).sum())
-            X, V, w = X[informative], V[informative], w[informative]
-            if self.weighting == "norm":
-                # Relative to the weighted mean, so the total weight (GCV's n)
-                # is unchanged and a weight of 2 still acts like a repeated row.
-                sq = norms[informative] ** 2
-                w = w * sq / (np.sum(w * sq) / np.sum(w))
-        if self.model == "parametric":
-            basis = clone(self.basis) if self.basis is not None else RBFFeatures(100)
-            if (
-                "random_state" in basis.get_params()
-                and basis.get_params()["random_state"] is None
-            ):
-                basis.set_params(random_state=self.random_state)
-            basis.fit(X)
-            self.basis_ = basis
-            # Features made block by block inside the factorisation: memory
-            # stays at one block, whatever the number of samples.
-            factor = _ConsistentFactor(
-                lambda start, stop: basis.transform(X[start:stop]), V, w, rows=rows
+            return X[informative], V[informative], w, rows
+        norms = np.linalg.norm(V, axis=1)
+        rms = np.sqrt(np.mean(norms**2))
+        if rms == 0:
+            raise ValueError(
+                "all targets Y are zero: they carry no direction to learn a "
+                "policy from."
             )
-            path = []
-            for k, alpha in enumerate(alphas):
-                est = self if k == 0 else copy.copy(self)
-                est.coef_, est.alpha_ = factor.solve(alpha)
-                path.append(est)
-            return path
-        else:
-            centers = place_centers(X, self.sigma2)
-            weights = receptive_weights(X, centers, self.sigma2) * w[:, None]
-            factors = _local_factors(
-                X, centers, weights, _DirectionRows(V) if rows is None else rows
-            )
-            self.centers_ = centers
-            path = []
-            for k, alpha in enumerate(alphas):
-                est = self if k == 0 else copy.copy(self)
-                fits = [factor.solve(alpha) for factor in factors]
-                est.local_coefs_ = np.stack([coef for coef, _ in fits])
-                est.alpha_ = np.array([a for _, a in fits])
-                path.append(est)
-            return path
+        informative = (norms > _ZERO_NORM * rms) & (w > 0)
+        self.n_dropped_ = int((~informative).sum())
+        X, V, w = X[informative], V[informative], w[informative]
+        if self.weighting == "norm":
+            # Relative to the weighted mean, so the total weight (GCV's n)
+            # is unchanged and a weight of 2 still acts like a repeated row.
+            sq = norms[informative] ** 2
+            w = w * sq / (np.sum(w * sq) / np.sum(w))
+        return X, V, w, None
+
+    def _layout(self, X):
+        """The fitted basis (``"parametric"``) or the local models' centres."""
+        if self.model == "local_linear":
+            return place_centers(X, self.sigma2)
+        basis = clone(self.basis) if self.basis is not None else RBFFeatures(100)
+        if (
+            "random_state" in basis.get_params()
+            and basis.get_params()["random_state"] is None
+        ):
+            basis.set_params(random_state=self.random_state)
+        return basis.fit(X)
 
     def _projected_problem(self, projections, V, w):
         """Rows, kept samples and weights of the projected objective.
@@ -738,3 +785,237 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         tags = super().__sklearn_tags__()
         tags.regressor_tags.poor_score = True  # score() is consistency, not R^2
         return tags
+
+
+#: The default relative ridges of :class:`ConstraintConsistentPolicyCV`.
+DEFAULT_ALPHAS = tuple(10.0 ** np.arange(-12, 0))
+
+
+class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
+    """Step 2 with its ridge chosen by cross-validation over task spaces.
+
+    :class:`ConstraintConsistentPolicy` fitted once per fold and candidate
+    ridge, in the manner of :class:`~sklearn.linear_model.RidgeCV`. The
+    ridge is the policy's prior where the seen constraints hide it, so the
+    question that chooses it is: does the policy learnt *without* a task
+    space predict that task space's nullspace motion? The default folds hold
+    out one task space (``groups``) at a time; the score of a fold is the
+    estimator's own :meth:`score` on the held-out samples (with their
+    ``projections`` when given), which needs no ground truth. Each fold's
+    design is factored once and every candidate is one small solve. The
+    basis (or the local models' centres) is placed once on all the states
+    and shared by the folds: it uses no targets.
+
+    Parameters
+    ----------
+    basis, model, sigma2, weighting, random_state
+        As for :class:`ConstraintConsistentPolicy`.
+    alphas : array-like of float, default=10**arange(-12, 0)
+        Candidate ridges, *relative*: the penalty is ``alpha`` times the
+        mean eigenvalue of the design's normal matrix (of each fold's and of
+        the final fit's; of each local model's for ``"local_linear"``), so a
+        value means the same shrinkage whatever the number of samples,
+        features and outputs or the scale of ``y``.
+    cv : None, int, cross-validation generator or iterable, default=None
+        ``None``: leave one task space out (``LeaveOneGroupOut`` over
+        ``groups``). With two task spaces each fold fits the policy on one
+        and scores it on the other; that is still the question above. With
+        one task space (or ``groups=None``) there is nothing to hold out,
+        and the ridge is chosen among ``alphas`` by generalised
+        cross-validation instead (closed form; summed over the local
+        models). An int: ``GroupKFold(cv)`` over ``groups``. A generator
+        (its ``split(X, y, groups)`` is called) or an iterable of
+        ``(train, test)`` index arrays: used as given, e.g.
+        ``GroupKFold`` over trajectories (``docs/model-selection.md``).
+
+    Attributes
+    ----------
+    alpha_ : float
+        The chosen relative ridge (one of ``alphas``).
+    penalty_ : float or ndarray of shape (n_local_models,)
+        The absolute penalty of the final fit (one per local model for
+        ``"local_linear"``).
+    best_score_ : float
+        Mean held-out score of ``alpha_`` (minus its GCV value, when
+        chosen by GCV).
+    cv_results_ : dict of ndarray
+        ``"alphas"``, ``"mean_test_score"``, ``"std_test_score"`` and
+        ``"split<i>_test_score"`` per fold, over ``alphas`` (with GCV:
+        ``"mean_test_score"`` is minus the GCV value).
+    n_splits_ : int
+        Folds used (0 with GCV).
+    basis_, coef_, centers_, local_coefs_, n_dropped_, n_features_in_, feature_names_in_
+        As for :class:`ConstraintConsistentPolicy`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_nullspace import ConstraintConsistentPolicyCV, LinearFeatures
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(-1, 1, size=(300, 2))
+    >>> groups = rng.integers(3, size=300)         # three task spaces
+    >>> angles = np.array([0.0, 1.0, 2.0])[groups]
+    >>> A = np.column_stack([np.cos(angles), np.sin(angles)])
+    >>> N = np.eye(2) - A[:, :, None] * A[:, None, :]
+    >>> V = np.einsum("nij,nj->ni", N, -X)         # nullspace motion of pi = -x
+    >>> est = ConstraintConsistentPolicyCV(LinearFeatures()).fit(X, V, groups)
+    >>> bool(np.allclose(est.predict(X), -X, atol=1e-6))
+    True
+    """
+
+    __metadata_request__fit = {"projections": True, "groups": True}
+
+    _parameter_constraints = {
+        key: value
+        for key, value in ConstraintConsistentPolicy._parameter_constraints.items()
+        if key != "alpha"
+    } | {"alphas": ["array-like"], "cv": [None, "cv_object"]}
+
+    def __init__(
+        self,
+        basis=None,
+        *,
+        model="parametric",
+        sigma2=0.25,
+        alphas=DEFAULT_ALPHAS,
+        cv=None,
+        weighting="norm",
+        random_state=None,
+    ):
+        self.basis = basis
+        self.model = model
+        self.sigma2 = sigma2
+        self.alphas = alphas
+        self.cv = cv
+        self.weighting = weighting
+        self.random_state = random_state
+
+    @single_threaded_method
+    def fit(self, X, y, groups=None, projections=None, sample_weight=None):
+        """Choose the ridge by held-out task spaces, then fit on all samples.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        y : array-like of shape (n_samples, d) or (n_samples,)
+            Nullspace components (step 1's predictions), or raw actions with
+            ``projections``.
+        groups : array-like of shape (n_samples,), default=None
+            Task-space label of each sample (the folds of ``cv=None``).
+        projections : array-like of shape (n_samples, d, d), default=None
+            Nullspace projections of each sample, as for
+            :meth:`ConstraintConsistentPolicy.fit`; the folds' scores then
+            use the held-out samples' projections.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Sample weights of the fits and of the held-out scores.
+
+        Returns
+        -------
+        self : ConstraintConsistentPolicyCV
+            The fitted estimator.
+        """
+        self._validate_params()
+        alphas = np.asarray(self.alphas, dtype=np.float64).ravel()
+        if alphas.size == 0 or not np.all(np.isfinite(alphas)) or np.any(alphas < 0):
+            raise ValueError(
+                f"alphas must be non-negative finite floats, got {self.alphas!r}."
+            )
+        X, V, y_1d = validate_states_targets(self, X, y)
+        groups = check_groups(groups, len(X))
+        w = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
+        N = None
+        if projections is not None:
+            N = _check_projections(projections, *V.shape)
+        kept_X = self._problem(X, V, w, N)[0]
+        layout = self._layout(kept_X)
+        splits = self._splits(X, V, groups)
+        if splits:
+            scores = np.array(
+                [
+                    self._fold_scores(X, V, w, N, tr, te, alphas, layout)
+                    for tr, te in splits
+                ]
+            )
+            if np.isnan(scores).all(axis=0).any():
+                raise ValueError(
+                    "no fold could be scored (every held-out part has zero weight "
+                    "or zero variance); give more task spaces or another cv."
+                )
+            mean = np.nanmean(scores, axis=0)
+            results = {f"split{i}_test_score": s for i, s in enumerate(scores)}
+            results.update(std_test_score=np.nanstd(scores, axis=0))
+        else:
+            mean = -self._gcv_path(X, V, w, N, alphas, layout)
+            results = {}
+        best = int(np.argmax(mean))
+        (fitted,) = self._fit_path(
+            X, V, w, [alphas[best]], N, relative=True, layout=layout
+        )
+        self._y_1d = y_1d
+        self.penalty_ = self.alpha_
+        self.alpha_ = float(alphas[best])
+        self.best_score_ = float(mean[best])
+        self.cv_results_ = {"alphas": alphas, "mean_test_score": mean, **results}
+        self.n_splits_ = len(splits)
+        return self
+
+    def _splits(self, X, V, groups):
+        """The (train, test) folds, or an empty list for GCV."""
+        if self.cv is None:
+            if len(np.unique(groups)) < 2:
+                return []
+            return list(LeaveOneGroupOut().split(X, V, groups))
+        if isinstance(self.cv, numbers.Integral):
+            return list(GroupKFold(n_splits=self.cv).split(X, V, groups))
+        return list(check_cv(self.cv).split(X, V, groups))
+
+    def _fold_scores(self, X, V, w, N, train, test, alphas, layout):
+        """Held-out score of every candidate fitted on ``train`` (NaN: unscorable)."""
+        fold = copy.copy(self)
+        try:
+            path = fold._fit_path(
+                X[train],
+                V[train],
+                w[train],
+                list(alphas),
+                None if N is None else N[train],
+                relative=True,
+                layout=layout,
+            )
+        except ValueError:  # nothing to fit in this fold (all zero, no rows)
+            return np.full(len(alphas), np.nan)
+        held = {} if N is None else {"projections": N[test]}
+        scores = np.full(len(alphas), np.nan)
+        for i, est in enumerate(path):
+            try:
+                scores[i] = ConstraintConsistentPolicy.score(
+                    est, X[test], V[test], sample_weight=w[test], **held
+                )
+            except ValueError:  # zero weight or variance in the held-out part
+                pass
+        return scores
+
+    def _gcv_path(self, X, V, w, N, alphas, layout):
+        """GCV of every candidate on all samples (summed over the local models)."""
+        kept_X, kept_V, kept_w, rows = self._problem(X, V, w, N)
+        if self.model == "parametric":
+            factors = [
+                _ConsistentFactor(
+                    lambda start, stop: layout.transform(kept_X[start:stop]),
+                    kept_V,
+                    kept_w,
+                    rows=rows,
+                )
+            ]
+        else:
+            weights = receptive_weights(kept_X, layout, self.sigma2) * kept_w[:, None]
+            factors = _local_factors(
+                kept_X,
+                layout,
+                weights,
+                _DirectionRows(kept_V) if rows is None else rows,
+            )
+        return sum(
+            _gcv(f.svals, f.proj, f.total, f.n_eff, alphas * f.scale) for f in factors
+        )

@@ -14,7 +14,10 @@ from sklearn.utils._param_validation import HasMethods, Interval
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
-from sklearn_nullspace._policy import ConstraintConsistentPolicy
+from sklearn_nullspace._policy import (
+    ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
+)
 from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
     check_groups,
@@ -48,15 +51,19 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
     nullspace : estimator or None, default=None
         Step-1 estimator; ``None`` means ``NullspaceComponentRegressor()``.
     policy : estimator or None, default=None
-        Step-2 estimator; ``None`` means ``ConstraintConsistentPolicy()``.
+        Step-2 estimator; ``None`` means ``ConstraintConsistentPolicyCV()``,
+        whose ridge is chosen by holding out one task space at a time (the
+        policy learnt without a task space must predict that task space's
+        nullspace motion), seeded with the step-1 estimator's
+        ``random_state`` when that is an int, so that a seeded step 1 makes
+        the whole fit repeatable. A policy whose ``fit`` takes ``groups``
+        (or a ``Pipeline`` ending in one) is given the task-space labels.
     policy_alphas : sequence of float or None, default=None
-        If given, the step-2 ridge ``alpha`` is chosen among these by
-        leave-one-task-space-out consistency (:func:`select_policy_alpha`):
-        the one policy learnt without a task space that best predicts that
-        task space's nullspace motion. Unlike a consistency fit on seen data,
-        this measures what the ridge is for -- the parts of the policy hidden
-        by every seen constraint, which an unseen constraint reveals. Needs
-        two or more task spaces.
+        Deprecated: give ``policy=ConstraintConsistentPolicyCV(alphas=...)``
+        (relative ridges, the default step 2) instead. If given, the
+        step-2 ridge ``alpha`` is chosen among these absolute values by
+        leave-one-task-space-out consistency (:func:`select_policy_alpha`),
+        and ``policy=None`` means ``ConstraintConsistentPolicy()``.
     n_nullspace_fits : int, default=1
         Number of step-1 fits, each with its own ``random_state`` (and so its
         own basis, e.g. its k-means centres), whose outputs all go to step 2
@@ -94,7 +101,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Fitted step-2 estimator.
     policy_alpha_errors_ : ndarray of shape (n_alphas,)
         Leave-one-task-space-out error of each of ``policy_alphas`` (only
-        when ``policy_alphas`` is given).
+        when the deprecated ``policy_alphas`` is given).
     constraint_ : TaskConstraintEstimator
         The fitted constraint estimator (with ``constraint``).
     constraint_removed_ : ndarray of shape (n_groups,)
@@ -216,16 +223,12 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         X_all, groups_all = stack(X), stack(groups)
         if weighted:
             weighted = {"sample_weight": stack(np.asarray(sample_weight, dtype=float))}
-        policy = (
-            clone(self.policy)
-            if self.policy is not None
-            else ConstraintConsistentPolicy()
-        )
+        policy = self._make_policy()
         if self.constraint is not None:
             if self.policy_alphas is not None:
                 raise ValueError(
-                    "policy_alphas cannot be combined with constraint; choose the "
-                    "policy's alpha with GridSearchCV instead."
+                    "policy_alphas cannot be combined with constraint; the default "
+                    "step 2 (ConstraintConsistentPolicyCV) chooses its ridge with them."
                 )
             self.policy_ = self._fit_with_constraint(
                 policy, X, np.asarray(Y, dtype=np.float64), V, groups, sample_weight
@@ -233,12 +236,33 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             return self
         if self.policy_alphas is not None:
             U = stack(np.asarray(Y, dtype=np.float64)).reshape(V.shape)
-            alpha, self.policy_alpha_errors_ = select_policy_alpha(
-                policy, X_all, U, V, groups_all, self.policy_alphas, **weighted
-            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", FutureWarning)
+                alpha, self.policy_alpha_errors_ = select_policy_alpha(
+                    policy, X_all, U, V, groups_all, self.policy_alphas, **weighted
+                )
             policy.set_params(alpha=alpha)
-        self.policy_ = policy.fit(X_all, V, **weighted)
+        grouped = _groups_param(policy, groups_all)
+        self.policy_ = policy.fit(X_all, V, **grouped, **weighted)
         return self
+
+    def _make_policy(self):
+        """The step-2 estimator to fit: ``policy`` or the default, seeded."""
+        if self.policy_alphas is not None:
+            warnings.warn(
+                "policy_alphas is deprecated: give policy="
+                "ConstraintConsistentPolicyCV(alphas=...) (relative ridges, chosen "
+                "by held-out task spaces; the default step 2) instead.",
+                FutureWarning,
+                stacklevel=4,
+            )
+        if self.policy is not None:
+            return clone(self.policy)
+        if self.policy_alphas is not None:
+            return ConstraintConsistentPolicy()
+        seed = self._make_nullspace().get_params().get("random_state")
+        seed = seed if isinstance(seed, numbers.Integral) else None
+        return ConstraintConsistentPolicyCV(random_state=seed)
 
     def _fit_constraints(self, X, U, V, groups, sample_weight):
         """Fit ``constraint`` and decide, per group, whether to use it.
@@ -288,6 +312,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         # A fallback row enters as its component v with P = v v^T / ||v||^2,
         # which is exactly the objective of the fit without projections.
         parts_X, parts_Y, parts_P, parts_w = [X[learnt]], [U[learnt]], [N[learnt]], []
+        parts_g = [groups[learnt]]
         if w is not None:
             parts_w.append(w[learnt])
         for k in range(len(V) // n):
@@ -296,11 +321,13 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             keep = norms > 0
             dirs = Vk[keep] / norms[keep, None]
             parts_X.append(X[~learnt][keep])
+            parts_g.append(groups[~learnt][keep])
             parts_Y.append(Vk[keep])
             parts_P.append(dirs[:, :, None] * dirs[:, None, :])
             if w is not None:
                 parts_w.append(w[~learnt][keep])
         params = {fit_key("projections"): np.concatenate(parts_P)}
+        params.update(_groups_param(policy, np.concatenate(parts_g)))
         if w is not None:
             params[fit_key("sample_weight")] = np.concatenate(parts_w)
         return policy.fit(np.concatenate(parts_X), np.concatenate(parts_Y), **params)
@@ -563,29 +590,47 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         return tags
 
 
-def _projections_key(policy):
-    """How ``policy.fit`` takes ``projections``: a function of the name.
+def _fit_key(policy, param):
+    """How ``policy.fit`` takes ``param``: a function of the name, or None.
 
-    A policy whose ``fit`` takes them by name gets them so; a ``Pipeline``
-    ending in one gets them by metadata routing when it is on, else as
-    ``<last step>__projections`` (scikit-learn's step parameters).
+    A policy whose ``fit`` takes it by name gets it so; a ``Pipeline``
+    ending in one gets it by metadata routing when that is on, else as
+    ``<last step>__<name>`` (scikit-learn's step parameters).
     """
-    if "projections" in inspect.signature(policy.fit).parameters:
+    if param in inspect.signature(policy.fit).parameters:
         return lambda name: name
     if isinstance(policy, Pipeline):
         name, last = policy.steps[-1]
-        if "projections" in inspect.signature(last.fit).parameters:
+        if param in inspect.signature(last.fit).parameters:
             if get_config()["enable_metadata_routing"]:
-                return lambda param: param
-            return lambda param: f"{name}__{param}"
-    raise ValueError(
-        "constraint needs a policy whose fit takes projections (or a Pipeline "
-        f"ending in one); {type(policy).__name__}.fit does not."
-    )
+                return lambda key: key
+            return lambda key: f"{name}__{key}"
+    return None
+
+
+def _projections_key(policy):
+    """:func:`_fit_key` of ``projections``, which the constraint path needs."""
+    key = _fit_key(policy, "projections")
+    if key is None:
+        raise ValueError(
+            "constraint needs a policy whose fit takes projections (or a Pipeline "
+            f"ending in one); {type(policy).__name__}.fit does not."
+        )
+    return key
+
+
+def _groups_param(policy, groups):
+    """``{key: groups}`` for a policy whose ``fit`` takes ``groups``, else ``{}``."""
+    key = _fit_key(policy, "groups")
+    return {} if key is None else {key("groups"): groups}
 
 
 def select_policy_alpha(policy, X, U, V, groups, alphas, sample_weight=None):
-    """Choose step 2's ridge by leave-one-task-space-out consistency.
+    """Choose step 2's ridge by leave-one-task-space-out consistency (deprecated).
+
+    Deprecated: :class:`ConstraintConsistentPolicyCV` (the default step 2 of
+    :class:`TwoStepNullspaceLearner`) asks the same question with relative
+    ridges and also with learnt projections.
 
     For each task space ``k`` and each ``alpha``, a clone of ``policy`` is
     fitted on the step-1 outputs ``V`` of the other task spaces and scored on
@@ -620,6 +665,12 @@ def select_policy_alpha(policy, X, U, V, groups, alphas, sample_weight=None):
         Mean over held-out task spaces of the error normalised by the total
         variance of that task space's actions.
     """
+    warnings.warn(
+        "select_policy_alpha is deprecated: use ConstraintConsistentPolicyCV, "
+        "which chooses relative ridges by held-out task spaces.",
+        FutureWarning,
+        stacklevel=2,
+    )
     X, U, V = (np.asarray(a, dtype=np.float64) for a in (X, U, V))
     labels = np.unique(groups)
     if len(labels) < 2:

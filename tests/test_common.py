@@ -16,6 +16,7 @@ from sklearn.utils.estimator_checks import (
 import sklearn_nullspace
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
     LinearFeatures,
     LocalLinearRegressor,
     NullspaceComponentRegressor,
@@ -40,6 +41,7 @@ ESTIMATORS = [
     LinearFeatures(),
     _nullspace(),
     ConstraintConsistentPolicy(_rbf()),
+    ConstraintConsistentPolicyCV(_rbf()),
     LocalLinearRegressor(),
     TwoStepNullspaceLearner(_nullspace(), ConstraintConsistentPolicy(_rbf())),
     TaskConstraintEstimator(random_state=0),
@@ -52,6 +54,13 @@ _STEP1_WEIGHTS = (
     "test_step1_weights_act_like_repeated_rows."
 )
 
+_RBF_WEIGHTS = (
+    "the RBF basis (k-means centres, mean-distance width) is fitted on "
+    "the states without weights, so repeating a row moves the centres; "
+    "KMeans itself fails this check. The weighted CCL solve passes it "
+    "with LinearFeatures: test_ccl_sample_weight_equivalence_check."
+)
+
 EXPECTED_FAILED_CHECKS = {
     NullspaceComponentRegressor: {
         "check_sample_weight_equivalence_on_dense_data": _STEP1_WEIGHTS
@@ -60,12 +69,10 @@ EXPECTED_FAILED_CHECKS = {
         "check_sample_weight_equivalence_on_dense_data": _STEP1_WEIGHTS
     },
     ConstraintConsistentPolicy: {
-        "check_sample_weight_equivalence_on_dense_data": (
-            "the RBF basis (k-means centres, mean-distance width) is fitted on "
-            "the states without weights, so repeating a row moves the centres; "
-            "KMeans itself fails this check. The weighted CCL solve passes it "
-            "with LinearFeatures: test_ccl_sample_weight_equivalence_check."
-        ),
+        "check_sample_weight_equivalence_on_dense_data": _RBF_WEIGHTS
+    },
+    ConstraintConsistentPolicyCV: {
+        "check_sample_weight_equivalence_on_dense_data": _RBF_WEIGHTS
     },
 }
 
