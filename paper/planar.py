@@ -41,7 +41,6 @@ import time
 import warnings
 
 import numpy as np
-from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Ridge
 from sklearn.model_selection import train_test_split
@@ -60,10 +59,10 @@ from paper._common import (
 )
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
     NullspaceComponentRegressor,
     RBFFeatures,
     TwoStepNullspaceLearner,
-    select_policy_alpha,
 )
 from sklearn_nullspace.control import rollout
 from sklearn_nullspace.datasets import PlanarArm, make_planar_arm
@@ -115,9 +114,6 @@ METHOD_NAMES = {
     "novel_36": "Novel (36 RBFs per task space)",
     "novel_36_cv": "Novel (36 RBFs), step-2 ridge by task-space CV",
 }
-# Candidate step-2 ridges for the leave-one-task-space-out selection
-# (sklearn_nullspace.select_policy_alpha; no ground truth).
-CV_ALPHAS = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 NOVEL_VARIANTS = ("novel", "novel_36")
 N_RBF = 100  # the paper's 100 k-means RBFs
 N_RBF_36 = 36  # our step-1 default (benchmarks/results/step1_robustness.md)
@@ -320,11 +316,14 @@ def evaluate_trial(
             )
         rows.append(row)
         models[variant] = learner
-        # Same step 1, step 2's ridge chosen by holding out each task space.
+        # Same step 1, step 2's relative ridge chosen by holding out each task
+        # space (the library's default step 2).
         start = time.perf_counter()
         V = step1.predict(X, groups)
-        alpha, _ = select_policy_alpha(learner.policy_, X, U, V, groups, CV_ALPHAS)
-        policy = clone(learner.policy_).set_params(alpha=alpha).fit(X, V)
+        policy = ConstraintConsistentPolicyCV(
+            RBFFeatures(n_rbf), random_state=seed
+        ).fit(X, V, groups)
+        alpha = policy.alpha_
         seconds_cv = seconds + time.perf_counter() - start
         pi_pred = policy.predict(Xt)
         row = dict(

@@ -15,9 +15,10 @@ evaluated on the held-out points:
 - per trial: nUPE and nCPE of the learnt policy against the true policy and
   the true projections.
 
-A third row, "Novel, step-2 ridge by CV", refits step 2 with its ridge
-``alpha`` chosen by trajectory-wise cross-validation of the ground-truth-free
-consistency score on the training points only (step 1 unchanged). It shows
+A third row, "Novel, step-2 ridge by CV", refits step 2 with its relative
+ridge chosen by trajectory-wise cross-validation of the ground-truth-free
+consistency score on the training points only (step 1 unchanged;
+``ConstraintConsistentPolicyCV``). It shows
 how much of the policy error is the default ridge of step 2.
 
 Fig. 4 repeats the limit-cycle trial over noise levels (a fraction of each
@@ -38,7 +39,7 @@ import warnings
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Ridge
-from sklearn.model_selection import GridSearchCV, GroupKFold, train_test_split
+from sklearn.model_selection import GroupKFold, train_test_split
 from sklearn.pipeline import make_pipeline
 
 from paper._common import (
@@ -54,6 +55,7 @@ from paper._common import (
 )
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
     NullspaceComponentRegressor,
     RBFFeatures,
     TwoStepNullspaceLearner,
@@ -131,9 +133,6 @@ PAPER_TABLE_II = {
     },
 }
 
-# Step-2 ridge candidates of the CV row, strongest first: ties keep the
-# stronger ridge.
-STEP2_ALPHAS = (1e-6, 1e-8, 1e-10, 1e-12, 0.0)
 # 0.01 and 0.02 added to the paper's range: the errors jump between 0 and 0.05.
 NOISE_LEVELS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2)
 TRAJECTORY_COUNTS = (5, 10, 20, 40, 80)
@@ -167,41 +166,17 @@ def make_direct():
     return make_pipeline(_basis(), Ridge(alpha=1e-8))
 
 
-def select_step2_alpha(X, V, trajectory, alphas=STEP2_ALPHAS, n_splits=5):
-    """Choose the step-2 ridge by trajectory-wise CV of the consistency score.
+def make_cv_policy(n_splits=5):
+    """Step 2 of the CV row: its relative ridge chosen by trajectory folds.
 
-    Ground-truth free: ``GridSearchCV`` with :class:`GroupKFold` over the
-    trajectories, scored by :meth:`ConstraintConsistentPolicy.score` (one
-    minus the inconsistency of held-out step-1 outputs ``V`` with the
-    policy), on training rows only.
-
-    Parameters
-    ----------
-    X : ndarray of shape (n_samples, 2)
-        Training states.
-    V : ndarray of shape (n_samples, 2)
-        Step-1 predictions at ``X``.
-    trajectory : ndarray of shape (n_samples,)
-        Trajectory label of each row; folds keep trajectories whole.
-    alphas : sequence of float
-        Candidates, strongest first (ties keep the earlier one).
-    n_splits : int, default=5
-        Number of folds.
-
-    Returns
-    -------
-    alpha : float
-    scores : ndarray of shape (len(alphas),)
-        Mean held-out score of each candidate.
+    :class:`ConstraintConsistentPolicyCV` (default candidates) with
+    :class:`GroupKFold` over the trajectories given as ``groups``, scored
+    by the ground-truth-free :meth:`ConstraintConsistentPolicy.score` of the
+    held-out step-1 outputs, on training rows only. Trajectory folds, not
+    task-space folds: with the toy's two constraints, holding one out
+    leaves the other alone (``docs/model-selection.md``).
     """
-    search = GridSearchCV(
-        ConstraintConsistentPolicy(_basis()),
-        {"alpha": list(alphas)},
-        cv=GroupKFold(n_splits),
-        refit=False,
-    )
-    search.fit(X, V, groups=trajectory)
-    return alphas[search.best_index_], search.cv_results_["mean_test_score"]
+    return ConstraintConsistentPolicyCV(_basis(), cv=GroupKFold(n_splits))
 
 
 def _group_metrics(row, truth_ns, U, pred_ns, groups):
@@ -313,8 +288,8 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
     if cv_alpha:
         start = time.perf_counter()
         V = step1.predict(X, groups)
-        alpha, _ = select_step2_alpha(X, V, data.trajectory[train])
-        policy_cv = ConstraintConsistentPolicy(_basis(), alpha=alpha).fit(X, V)
+        policy_cv = make_cv_policy().fit(X, V, groups=data.trajectory[train])
+        alpha = policy_cv.alpha_
         pi_cv = policy_cv.predict(Xt)
         row = dict(rows[-1], method="novel_cv")
         row.update(
@@ -652,10 +627,12 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         f"{make_learner(0).policy.alpha!s}). Grid over the extent of "
         "the training states (per group in step 1), widths = mean distance "
         "between centres. Nothing is tuned on test ground truth.",
-        "- Novel, step-2 ridge by CV: the same step 1; step 2's alpha chosen from "
-        f"{list(STEP2_ALPHAS)} by 5-fold trajectory-wise CV of the ground-truth-free "
-        "`ConstraintConsistentPolicy.score` on the training points' step-1 "
-        "outputs. Not in the paper (hence no paper column).",
+        "- Novel, step-2 ridge by CV: the same step 1; step 2 is "
+        "`ConstraintConsistentPolicyCV(RBFFeatures(36, centers='grid'), "
+        "cv=GroupKFold(5))`, its relative ridge chosen from "
+        f"{list(make_cv_policy().alphas)} by 5-fold trajectory-wise CV of the "
+        "ground-truth-free `ConstraintConsistentPolicy.score` on the training "
+        "points' step-1 outputs. Not in the paper (hence no paper column).",
         "- Direct: `make_pipeline(RBFFeatures(36, centers='grid'), Ridge(alpha=1e-8))` "
         "fitted to u; its prediction is scored as the nullspace component (E_ns, E1) "
         "and as the policy (nUPE, nCPE), as in the paper.",

@@ -2,9 +2,11 @@
 
 ``demo`` generates demonstrations under several task constraints on two of the
 built-in plants (the paper's 2-D toy system and the planar 3-link arm), fits
-the two-step learner and the direct baseline (plain regression of ``u``,
-paper eq. 4) on 90 % of the samples, and prints their errors on the held-out
-10 % side by side.
+the two-step learner with its defaults (seeded; on the arm also with the
+arm's Jacobian as the constraint's candidate rows) and the direct baseline
+(plain regression of ``u``, paper eq. 4) on 80 % of the trajectories, and
+prints their errors on the other 20 % (held out whole) and on a fresh data
+set of the same plant, side by side.
 
 ``fit DATA.csv --state q1,q2,q3 --action dq1,dq2,dq3 --group task -o model.joblib``
 learns the two-step learner from a CSV of demonstrations (one row per sample)
@@ -24,11 +26,11 @@ import time
 
 import numpy as np
 from sklearn.linear_model import Ridge
-from sklearn.model_selection import train_test_split
+from sklearn.model_selection import GroupShuffleSplit
 from sklearn.pipeline import make_pipeline
 
 from sklearn_nullspace import (
-    ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
     NullspaceComponentRegressor,
     RBFFeatures,
     TaskConstraintEstimator,
@@ -42,81 +44,84 @@ from sklearn_nullspace.metrics import (
     unconstrained_policy_error,
 )
 
-# Candidate step-2 ridges for the leave-one-task-space-out selection.
-POLICY_ALPHAS = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
-
 
 def _demo_problems(seed):
-    """(name, dataset, step-1 basis, step-2 basis) for each demo plant."""
-    toy = make_toy(policy="linear", random_state=seed)
-    arm = make_planar_arm(random_state=seed)
+    """(name, make_data(random_state), candidate rows or None) per demo plant."""
+    arm = make_planar_arm(random_state=seed).plant
     return [
         (
             "toy, linear policy, 2 constraints",
-            toy,
-            RBFFeatures(36, centers="grid"),
-            RBFFeatures(36, centers="grid"),
+            lambda random_state: make_toy(policy="linear", random_state=random_state),
+            None,
         ),
-        ("planar 3-link arm, 3 task spaces", arm, RBFFeatures(36), RBFFeatures(100)),
+        (
+            "planar 3-link arm, 3 task spaces",
+            lambda random_state: make_planar_arm(random_state=random_state),
+            arm.jacobian,
+        ),
     ]
 
 
-def evaluate_methods(data, step1_basis, step2_basis, *, seed=0, n_jobs=None):
-    """Fit the two-step learner and the direct baseline; return rows of errors.
+def evaluate_methods(make_data, candidate_rows=None, *, seed=0, n_jobs=None):
+    """Fit the default learner and the direct baseline; return rows of errors.
 
     Parameters
     ----------
-    data : Bunch
-        A dataset from :mod:`sklearn_nullspace.datasets`.
-    step1_basis, step2_basis : transformer
-        Feature maps of step 1 (per group) and of the policy.
+    make_data : callable
+        ``make_data(random_state)`` returns a dataset of
+        :mod:`sklearn_nullspace.datasets` (with ``trajectory`` labels).
+    candidate_rows : callable or None, default=None
+        The plant's Jacobian: if given, a third method learns each task
+        space's constraint from it (``TaskConstraintEstimator``).
     seed : int, default=0
-        Seeds the split and the estimators.
+        Seeds the data, the split and the estimators; the fresh data set is
+        drawn with ``seed + 1``.
     n_jobs : int or None, default=None
         Parallel jobs for step 1.
 
     Returns
     -------
     rows : list of dict
-        One row per method with keys ``method``, ``E_ns``, ``nUPE``, ``nCPE``
-        and ``fit_seconds``; errors on the held-out 10 %.
+        One row per method with keys ``method``, ``E_ns`` (held out),
+        ``nUPE`` and ``nCPE`` (held out), ``nUPE_fresh`` and ``nCPE_fresh``
+        and ``fit_seconds``.
     """
-    idx_train, idx_test = train_test_split(
-        np.arange(len(data.X)), test_size=0.1, random_state=seed
-    )
-    X, U, groups = data.X, data.U, data.groups
-    # With three or more task spaces, step 2's ridge is chosen by holding out
-    # each task space in turn (with two, one left is too few to tell).
-    alphas = POLICY_ALPHAS if len(np.unique(groups[idx_train])) >= 3 else None
-    learner = TwoStepNullspaceLearner(
-        NullspaceComponentRegressor(step1_basis, n_jobs=n_jobs, random_state=seed),
-        ConstraintConsistentPolicy(step2_basis, random_state=seed),
-        policy_alphas=alphas,
-    )
-    direct = make_pipeline(
-        RBFFeatures(
-            step2_basis.n_centers, centers=step2_basis.centers, random_state=seed
-        ),
-        Ridge(alpha=1e-8),
-    )
+    data, fresh = make_data(seed), make_data(seed + 1)
+    split = GroupShuffleSplit(n_splits=1, test_size=0.2, random_state=seed)
+    train, test = next(split.split(data.X, groups=data.trajectory))
+    X, U, groups = data.X[train], data.U[train], data.groups[train]
+
+    def learner(constraint=None):
+        return TwoStepNullspaceLearner(
+            NullspaceComponentRegressor(n_jobs=n_jobs, random_state=seed),
+            constraint=constraint,
+        )
+
+    methods = [("two-step (ours)", learner())]
+    if candidate_rows is not None:
+        constraint = TaskConstraintEstimator(candidate_rows, random_state=seed)
+        methods.append(("two-step + Jacobian", learner(constraint)))
+    direct = make_pipeline(RBFFeatures(100, random_state=seed), Ridge(alpha=1e-8))
+    methods.append(("direct (eq. 4)", direct))
     rows = []
-    for name, model in [("two-step (ours)", learner), ("direct (eq. 4)", direct)]:
+    for name, model in methods:
         start = time.perf_counter()
-        if model is learner:
-            model.fit(X[idx_train], U[idx_train], groups[idx_train])
-            ns = model.predict_nullspace(X[idx_test], groups[idx_test])
+        if model is direct:
+            model.fit(X, U)
+            ns = model.predict(data.X[test])
         else:
-            model.fit(X[idx_train], U[idx_train])
-            ns = model.predict(X[idx_test])
+            model.fit(X, U, groups)
+            ns = model.predict_nullspace(data.X[test], data.groups[test])
         seconds = time.perf_counter() - start
-        pi = model.predict(X[idx_test])
-        test = idx_test
+        pi, pi_fresh = model.predict(data.X[test]), model.predict(fresh.X)
         rows.append(
             {
                 "method": name,
                 "E_ns": nullspace_error(data.ns[test], ns),
                 "nUPE": unconstrained_policy_error(data.pi[test], pi),
                 "nCPE": constrained_policy_error(data.pi[test], pi, data.N[test]),
+                "nUPE_fresh": unconstrained_policy_error(fresh.pi, pi_fresh),
+                "nCPE_fresh": constrained_policy_error(fresh.pi, pi_fresh, fresh.N),
                 "fit_seconds": seconds,
             }
         )
@@ -125,14 +130,22 @@ def evaluate_methods(data, step1_basis, step2_basis, *, seed=0, n_jobs=None):
 
 def demo(seed=0, n_jobs=None, out=sys.stdout):
     """Run the demo and print a markdown table of held-out errors."""
-    print("Held-out errors (10 % of samples), normalised; lower is better.\n", file=out)
-    print("| plant | method | E_ns | nUPE | nCPE | fit time |", file=out)
-    print("|---|---|---|---|---|---|", file=out)
-    for name, data, b1, b2 in _demo_problems(seed):
-        for row in evaluate_methods(data, b1, b2, seed=seed, n_jobs=n_jobs):
+    print(
+        "Errors on held-out trajectories (20 %) and on a fresh data set, "
+        "normalised; lower is better.\n",
+        file=out,
+    )
+    print(
+        "| plant | method | E_ns | nUPE | nCPE | nUPE fresh | nCPE fresh | fit time |",
+        file=out,
+    )
+    print("|---|---|---|---|---|---|---|---|", file=out)
+    for name, make_data, rows in _demo_problems(seed):
+        for row in evaluate_methods(make_data, rows, seed=seed, n_jobs=n_jobs):
             print(
                 f"| {name} | {row['method']} | {row['E_ns']:.2e} | {row['nUPE']:.2e} "
-                f"| {row['nCPE']:.2e} | {row['fit_seconds']:.2f} s |",
+                f"| {row['nCPE']:.2e} | {row['nUPE_fresh']:.2e} "
+                f"| {row['nCPE_fresh']:.2e} | {row['fit_seconds']:.2f} s |",
                 file=out,
             )
     print(
@@ -348,13 +361,8 @@ def fit_csv(args):
         NullspaceComponentRegressor(
             RBFFeatures(args.rbf), n_jobs=args.n_jobs, random_state=args.seed
         ),
-        ConstraintConsistentPolicy(
+        ConstraintConsistentPolicyCV(
             RBFFeatures(args.policy_rbf, random_state=args.seed)
-        ),
-        policy_alphas=(
-            POLICY_ALPHAS
-            if len(np.unique(groups)) >= 3 and constraint is None
-            else None
         ),
         constraint=constraint,
     )

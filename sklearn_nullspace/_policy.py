@@ -818,20 +818,27 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         features and outputs or the scale of ``y``.
     cv : None, int, cross-validation generator or iterable, default=None
         ``None``: leave one task space out (``LeaveOneGroupOut`` over
-        ``groups``). With two task spaces each fold fits the policy on one
-        and scores it on the other; that is still the question above. With
-        one task space (or ``groups=None``) there is nothing to hold out,
-        and the ridge is chosen among ``alphas`` by generalised
-        cross-validation instead (closed form; summed over the local
-        models). An int: ``GroupKFold(cv)`` over ``groups``. A generator
-        (its ``split(X, y, groups)`` is called) or an iterable of
-        ``(train, test)`` index arrays: used as given, e.g.
-        ``GroupKFold`` over trajectories (``docs/model-selection.md``).
+        ``groups``) when there are three or more task spaces, or two with
+        ``projections``; otherwise the ridge is chosen among ``alphas`` by
+        generalised cross-validation (closed form; summed over the local
+        models). With two task spaces and no projections, each fold would
+        fit one task space's directions alone; where its constraint is
+        constant, that fit sees nothing off its own nullspace, and the
+        held-out score rewards a ridge that crushes the policy (on 2-D
+        toy systems it chose nUPE 1.4-1.7 where GCV gave 0.0008-0.006),
+        while on planar arms, whose constraints turn with the posture,
+        holding one out beat GCV in 14 of 15 instances
+        (``docs/settings.md``): pass ``cv=LeaveOneGroupOut()`` there. An
+        int: ``GroupKFold(cv)`` over ``groups``. A generator (its
+        ``split(X, y, groups)`` is called) or an iterable of ``(train,
+        test)`` index arrays: used as given, e.g. ``GroupKFold`` over
+        trajectories (``docs/model-selection.md``).
 
     Attributes
     ----------
     alpha_ : float
-        The chosen relative ridge (one of ``alphas``).
+        The chosen relative ridge: the one of ``alphas`` with the best mean
+        score, the largest among exact ties.
     penalty_ : float or ndarray of shape (n_local_models,)
         The absolute penalty of the final fit (one per local model for
         ``"local_linear"``).
@@ -929,7 +936,7 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
             N = _check_projections(projections, *V.shape)
         kept_X = self._problem(X, V, w, N)[0]
         layout = self._layout(kept_X)
-        splits = self._splits(X, V, groups)
+        splits = self._splits(X, V, groups, projected=N is not None)
         if splits:
             scores = np.array(
                 [
@@ -948,7 +955,10 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         else:
             mean = -self._gcv_path(X, V, w, N, alphas, layout)
             results = {}
-        best = int(np.argmax(mean))
+        # Exact ties (noise-free data often score 1 for every small ridge)
+        # keep the strongest ridge: the smoother policy explains them as well.
+        tied = np.flatnonzero(mean == np.max(mean))
+        best = int(tied[np.argmax(alphas[tied])])
         (fitted,) = self._fit_path(
             X, V, w, [alphas[best]], N, relative=True, layout=layout
         )
@@ -960,10 +970,10 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         self.n_splits_ = len(splits)
         return self
 
-    def _splits(self, X, V, groups):
+    def _splits(self, X, V, groups, projected):
         """The (train, test) folds, or an empty list for GCV."""
         if self.cv is None:
-            if len(np.unique(groups)) < 2:
+            if len(np.unique(groups)) < (2 if projected else 3):
                 return []
             return list(LeaveOneGroupOut().split(X, V, groups))
         if isinstance(self.cv, numbers.Integral):

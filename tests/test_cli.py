@@ -156,23 +156,26 @@ def test_package_imports_neither_matplotlib_nor_tqdm():
 
 
 def test_demo_runs_on_the_toy_plant():
-    _, data, b1, b2 = cli._demo_problems(0)[0]  # the toy plant only, for speed
-    rows = cli.evaluate_methods(data, b1, b2, seed=0)
-    assert {r["method"] for r in rows} == {"two-step (ours)", "direct (eq. 4)"}
+    _, make_data, rows = cli._demo_problems(0)[0]  # the toy plant only, for speed
+    rows = cli.evaluate_methods(make_data, rows, seed=0)
+    assert [r["method"] for r in rows] == ["two-step (ours)", "direct (eq. 4)"]
     two_step, direct = rows
-    assert two_step["nCPE"] < 1e-3 * direct["nCPE"]
+    for key in ("nCPE", "nCPE_fresh", "nUPE", "nUPE_fresh"):
+        assert two_step[key] < 0.1 * direct[key]
 
 
-def test_demo_prints_a_table_of_both_methods(monkeypatch):
+def test_demo_prints_a_table_of_every_method(monkeypatch):
     import io
 
     toy_only = cli._demo_problems(0)[:1]  # the planar arm takes longer
     monkeypatch.setattr(cli, "_demo_problems", lambda seed: toy_only)
     out = io.StringIO()
     cli.demo(seed=0, out=out)
-    rows = [line for line in out.getvalue().splitlines() if line.startswith("| toy")]
+    text = out.getvalue()
+    assert "held-out trajectories" in text
+    rows = [line for line in text.splitlines() if line.startswith("| toy")]
     assert len(rows) == 2 and "two-step (ours)" in rows[0] and "direct" in rows[1]
-    assert all(len(row.split("|")) == 8 for row in rows)
+    assert all(len(row.split("|")) == 10 for row in rows)
 
 
 def test_kinematics_needs_the_robots_joint_columns(tmp_path, capsys):

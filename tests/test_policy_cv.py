@@ -1,0 +1,240 @@
+"""ConstraintConsistentPolicyCV: step 2's ridge chosen by held-out task spaces."""
+
+import numpy as np
+import pytest
+from conftest import make_attractor_demos
+from numpy.testing import assert_allclose
+from sklearn.base import clone
+from sklearn.model_selection import GroupKFold, LeaveOneGroupOut
+
+from sklearn_nullspace import (
+    ConstraintConsistentPolicy,
+    ConstraintConsistentPolicyCV,
+    LinearFeatures,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TaskConstraintEstimator,
+    TwoStepNullspaceLearner,
+    select_policy_alpha,
+)
+from sklearn_nullspace.datasets import make_planar_arm
+from sklearn_nullspace.metrics import unconstrained_policy_error
+
+ALPHAS = (1e-10, 1e-6, 1e-3, 1e-1, 10.0)
+
+
+def _basis():
+    return RBFFeatures(16, centers="grid")
+
+
+@pytest.fixture(scope="module")
+def three_spaces():
+    d = make_attractor_demos(angles=(0.3, 1.4, 2.4))
+    return d["X"], d["ns"], d["groups"], d["pi"]
+
+
+def _mean_eigenvalue(policy, X, V):
+    """trace of the CCL normal matrix / (d m), made by hand."""
+    phi = policy.basis_.transform(X)
+    sq = np.sum(V**2, axis=1)
+    w = sq / sq.mean()  # weighting="norm"
+    return float(np.sum(w[:, None] * phi**2)) / (V.shape[1] * phi.shape[1])
+
+
+@pytest.mark.parametrize("model", ["parametric", "local_linear"])
+def test_scores_are_the_held_out_task_spaces_by_hand(three_spaces, model):
+    # Each fold: a ConstraintConsistentPolicy with the absolute penalty
+    # rel * (the fold's mean eigenvalue) on the basis placed on all states,
+    # scored by its own score on the held-out task space.
+    X, V, g, _ = three_spaces
+    cv = ConstraintConsistentPolicyCV(
+        _basis(), model=model, sigma2=0.5, alphas=ALPHAS
+    ).fit(X, V, g)
+    assert cv.n_splits_ == 3
+    for i, (train, test) in enumerate(LeaveOneGroupOut().split(X, V, g)):
+        for j, rel in enumerate(ALPHAS):
+            path = ConstraintConsistentPolicy(
+                _basis(), model=model, sigma2=0.5
+            )._fit_path(
+                X[train], V[train], None, [rel], relative=True, layout=cv._layout(X)
+            )
+            expected = path[0].score(X[test], V[test])
+            assert_allclose(cv.cv_results_[f"split{i}_test_score"][j], expected)
+    scores = np.array([cv.cv_results_[f"split{i}_test_score"] for i in range(3)])
+    assert_allclose(cv.cv_results_["mean_test_score"], scores.mean(axis=0))
+    best = int(np.argmax(scores.mean(axis=0)))
+    assert cv.alpha_ == ALPHAS[best]
+    assert cv.best_score_ == pytest.approx(scores.mean(axis=0)[best])
+
+
+def test_relative_penalty_is_the_mean_eigenvalue(three_spaces):
+    X, V, g, _ = three_spaces
+    cv = ConstraintConsistentPolicyCV(_basis(), alphas=[1e-3]).fit(X, V, g)
+    assert cv.penalty_ == pytest.approx(1e-3 * _mean_eigenvalue(cv, X, V), rel=1e-8)
+    # and the final fit is the plain policy with that absolute penalty
+    plain = ConstraintConsistentPolicy(_basis(), alpha=cv.penalty_).fit(X, V)
+    assert_allclose(cv.predict(X), plain.predict(X), rtol=1e-9, atol=1e-12)
+
+
+def test_choice_does_not_depend_on_the_scale_or_the_sample_count(three_spaces):
+    X, V, g, _ = three_spaces
+    cv = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(X, V, g)
+    scaled = clone(cv).fit(X, 1e3 * V, g)
+    assert scaled.alpha_ == cv.alpha_
+    assert_allclose(scaled.predict(X), 1e3 * cv.predict(X), rtol=1e-6)
+    assert_allclose(
+        scaled.cv_results_["mean_test_score"], cv.cv_results_["mean_test_score"]
+    )
+    # every sample twice: the same relative ridge, the same policy
+    doubled = clone(cv).fit(np.vstack([X, X]), np.vstack([V, V]), np.tile(g, 2))
+    assert doubled.alpha_ == cv.alpha_
+    assert_allclose(doubled.predict(X), cv.predict(X), rtol=1e-6, atol=1e-9)
+
+
+def test_a_crushing_ridge_loses(three_spaces):
+    # Any two of the three task spaces identify the attractor, so the
+    # held-out one is predicted well unless the ridge crushes the policy.
+    X, V, g, pi = three_spaces
+    cv = ConstraintConsistentPolicyCV(_basis(), alphas=[1e-8, 1e2]).fit(X, V, g)
+    assert cv.alpha_ == 1e-8
+    assert cv.cv_results_["mean_test_score"][1] < 0.5
+    assert unconstrained_policy_error(pi, cv.predict(X)) < 1e-3
+
+
+def test_one_task_space_uses_gcv(three_spaces):
+    # Nothing to hold out: minus the GCV value n RSS / (n - dof)^2 of each
+    # ridge, computed here from the explicit design and hat matrix.
+    X, V, g, _ = three_spaces
+    X, V = X[g == 0], V[g == 0]
+    cv = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(X, V)
+    assert cv.n_splits_ == 0 and set(cv.cv_results_) == {"alphas", "mean_test_score"}
+    phi = cv.basis_.transform(X)
+    norms = np.linalg.norm(V, axis=1)
+    w = norms**2 / np.mean(norms**2)  # weighting="norm"
+    design = np.sqrt(w)[:, None, None] * np.einsum(
+        "ni,nj->nij", V / norms[:, None], phi
+    )
+    design = design.reshape(len(X), -1)
+    target = np.sqrt(w) * norms
+    gram = design.T @ design
+    n = len(X)
+    expected = []
+    for rel in ALPHAS:
+        penalty = rel * np.trace(gram) / gram.shape[0]
+        hat = design @ np.linalg.solve(gram + penalty * np.eye(len(gram)), design.T)
+        rss = np.sum((target - hat @ target) ** 2)
+        expected.append(n * rss / (n - np.trace(hat)) ** 2)
+    assert_allclose(-cv.cv_results_["mean_test_score"], expected, rtol=1e-6)
+    assert cv.alpha_ == ALPHAS[int(np.argmin(expected))]
+
+
+def test_cv_int_and_splitter(three_spaces):
+    X, V, g, _ = three_spaces
+    by_int = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS, cv=3).fit(X, V, g)
+    by_splitter = ConstraintConsistentPolicyCV(
+        _basis(), alphas=ALPHAS, cv=GroupKFold(3)
+    ).fit(X, V, g)
+    default = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(X, V, g)
+    # three groups in three group folds is leave one group out
+    for est in (by_int, by_splitter):
+        assert est.n_splits_ == 3
+        assert_allclose(
+            np.sort(est.cv_results_["mean_test_score"]),
+            np.sort(default.cv_results_["mean_test_score"]),
+        )
+    folds = list(LeaveOneGroupOut().split(X, V, g))[:2]
+    listed = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS, cv=folds).fit(
+        X, V, g
+    )
+    assert listed.n_splits_ == 2
+
+
+def test_projections_are_scored_on_every_nullspace_direction():
+    # Planar 3-link arm, raw actions and the true projections: the choice
+    # must be about as good as the best candidate judged on the truth.
+    data = make_planar_arm(
+        8, 20, task_spaces=["xy", "x_theta", "y_theta"], random_state=0
+    )
+    basis = RBFFeatures(30, random_state=0)
+    projected = ConstraintConsistentPolicyCV(basis, alphas=ALPHAS).fit(
+        data.X, data.U, data.groups, projections=data.N
+    )
+    assert projected.n_splits_ == 3
+    errors = [
+        unconstrained_policy_error(data.pi, est.predict(data.X))
+        for est in ConstraintConsistentPolicy(basis)._fit_path(
+            data.X, data.U, None, list(ALPHAS), data.N, relative=True
+        )
+    ]
+    chosen = unconstrained_policy_error(data.pi, projected.predict(data.X))
+    assert chosen <= 2 * min(errors) and chosen < 1e-2 < max(errors)
+
+
+def test_bad_alphas_and_groups(three_spaces):
+    X, V, g, _ = three_spaces
+    for bad in ([], [-1.0], [np.nan]):
+        with pytest.raises(ValueError, match="alphas"):
+            ConstraintConsistentPolicyCV(alphas=bad).fit(X, V, g)
+    with pytest.raises(ValueError, match="groups"):
+        ConstraintConsistentPolicyCV().fit(X, V, g[:-1])
+
+
+def test_learner_default_is_cv_seeded_and_repeatable():
+    d = make_attractor_demos(angles=(0.3, 1.4, 2.4))
+    learner = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(_basis(), random_state=0)
+    )
+    first = clone(learner).fit(d["X"], d["U"], d["groups"])
+    assert isinstance(first.policy_, ConstraintConsistentPolicyCV)
+    assert first.policy_.random_state == 0 and first.policy_.n_splits_ == 3
+    again = clone(learner).fit(d["X"], d["U"], d["groups"])
+    assert_allclose(again.predict(d["X"]), first.predict(d["X"]), rtol=0, atol=0)
+
+
+def test_learner_passes_groups_with_learnt_constraints():
+    data = make_planar_arm(
+        8, 20, task_spaces=["xy", "x_theta", "y_theta"], random_state=0
+    )
+    learner = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(random_state=0),
+        ConstraintConsistentPolicyCV(RBFFeatures(30, random_state=0)),
+        constraint=TaskConstraintEstimator(data.plant.jacobian, random_state=0),
+    ).fit(data.X, data.U, data.groups)
+    assert learner.policy_.n_splits_ == 3
+    assert not learner.constraint_fallback_.any()
+
+
+def test_policy_alphas_and_select_policy_alpha_are_deprecated(three_spaces):
+    X, V, g, _ = three_spaces
+    d = make_attractor_demos(angles=(0.3, 1.4, 2.4))
+    with pytest.warns(FutureWarning, match="policy_alphas is deprecated"):
+        est = TwoStepNullspaceLearner(
+            NullspaceComponentRegressor(_basis(), random_state=0),
+            policy_alphas=[1e-8, 1e-4],
+        ).fit(*(d[k] for k in ("X", "U", "groups")))
+    # the old path, with the old default policy
+    assert type(est.policy_) is ConstraintConsistentPolicy
+    with pytest.warns(FutureWarning, match="select_policy_alpha is deprecated"):
+        select_policy_alpha(
+            ConstraintConsistentPolicy(LinearFeatures()), X, V, V, g, [1e-6]
+        )
+
+
+def test_two_task_spaces_hold_out_only_with_projections(three_spaces):
+    # Without projections a fold would fit one task space's directions alone
+    # (docstring of cv): GCV; with them, leave one task space out.
+    X, V, g, _ = three_spaces
+    two = g < 2
+    X, V, g = X[two], V[two], g[two]
+    plain = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(X, V, g)
+    assert plain.n_splits_ == 0
+    d = make_attractor_demos(angles=(0.3, 1.4))
+    projected = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(
+        d["X"], d["U"], d["groups"], projections=d["N"]
+    )
+    assert projected.n_splits_ == 2
+    # an explicit splitter is used as given
+    forced = ConstraintConsistentPolicyCV(
+        _basis(), alphas=ALPHAS, cv=LeaveOneGroupOut()
+    ).fit(X, V, g)
+    assert forced.n_splits_ == 2
