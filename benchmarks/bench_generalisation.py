@@ -56,6 +56,10 @@ Methods, per instance:
 - ``gcv``: the same with ``ConstraintConsistentPolicy(random_state=seed)``,
   the default before ``ConstraintConsistentPolicyCV`` (GCV's ridge): the
   "before" of the default, in the same run;
+- ``loto``: the same with ``ConstraintConsistentPolicyCV(cv=LeaveOneGroupOut(),
+  random_state=seed)``: task spaces held out whatever their number (the
+  default uses GCV with two task spaces and no projections; the table by
+  number of task spaces shows why);
 - ``constraint``: the same with ``constraint=TaskConstraintEstimator(rows,
   random_state=seed)``, ``rows`` the plant's candidate rows: ``None`` (the
   identity) for the toy, the ``(x, y, theta)`` Jacobian for the planar arms,
@@ -117,7 +121,7 @@ import pandas as pd
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.frozen import FrozenEstimator
-from sklearn.model_selection import GroupShuffleSplit
+from sklearn.model_selection import GroupShuffleSplit, LeaveOneGroupOut
 from sklearn.utils import Bunch
 from threadpoolctl import threadpool_limits
 
@@ -156,8 +160,17 @@ from paper import planar as paper_planar  # noqa: E402
 from paper import toy as paper_toy  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4", "lwr7")
-METHODS = ("default", "constraint", "gcv", "direct", "ccl", "step1_best", "oracle")
-TWO_STEP = ("default", "constraint", "gcv")
+METHODS = (
+    "default",
+    "constraint",
+    "gcv",
+    "loto",
+    "direct",
+    "ccl",
+    "step1_best",
+    "oracle",
+)
+TWO_STEP = ("default", "constraint", "gcv", "loto")
 #: trajectories x steps per task space (constraint for the toy)
 SIZES = {
     "toy": (40, 40),
@@ -455,11 +468,14 @@ def run_instance(family, instance, noise, seed, sizes):
             constraint = TaskConstraintEstimator(
                 candidate_rows(data), random_state=model_seed
             )
-        policy = (
-            ConstraintConsistentPolicy(random_state=model_seed)
-            if method == "gcv"
-            else ConstraintConsistentPolicyCV(random_state=model_seed)
-        )
+        if method == "gcv":
+            policy = ConstraintConsistentPolicy(random_state=model_seed)
+        elif method == "loto":
+            policy = ConstraintConsistentPolicyCV(
+                cv=LeaveOneGroupOut(), random_state=model_seed
+            )
+        else:
+            policy = ConstraintConsistentPolicyCV(random_state=model_seed)
         learner = TwoStepNullspaceLearner(
             FrozenEstimator(step1), policy, constraint=constraint
         )
@@ -598,11 +614,42 @@ def write_markdown(frame, path, *, stamp, sizes, wall, argv):
             lines.append(
                 f"- `{method}`: " + ", ".join(f"{a:.0e} ({n})" for a, n in rel.items())
             )
-    lines += ["", *target_lines(frame)]
+    lines += ["", *task_space_lines(frame), "", *target_lines(frame)]
     lines.append("")
     text = "\n".join(lines)
     path.write_text(text)
     return text
+
+
+def task_space_lines(frame):
+    """Median held-out nUPE (no noise) by the number of task spaces."""
+    methods = ("default", "gcv", "loto", "constraint", "step1_best")
+    lines = [
+        "## By the number of task spaces (no noise, median held-out nUPE)",
+        "",
+        "`loto` beside `gcv` shows what holding out one of two task spaces "
+        "does without projections; `loto < gcv`: instances where it is lower.",
+        "",
+        "| family | task spaces | instances | "
+        + " | ".join(methods)
+        + " | loto < gcv |",
+        "|---|---|---|" + "---|" * (len(methods) + 1),
+    ]
+    clean = frame[frame.noise == 0]
+    for family in [f for f in FAMILIES if f in set(clean.family)]:
+        sub = clean[clean.family == family]
+        for two, part in sub.groupby(sub.n_task_spaces == 2, sort=False):
+            table = part.pivot_table(
+                index="instance", columns="method", values="nUPE_heldout"
+            )
+            wins = int((table["loto"] < table["gcv"]).sum())
+            cells = [_g(table[m].median()) for m in methods]
+            lines.append(
+                f"| {family} | {'2' if two else '3 or more'} | {len(table)} | "
+                + " | ".join(cells)
+                + f" | {wins} / {len(table)} |"
+            )
+    return lines
 
 
 def target_lines(frame):
