@@ -119,10 +119,11 @@ def scores(model, data, rows):
     )
 
 
-def run():
+def run(arms=tuple(ARMS), n_trajectories=40):
     """One row per arm x protocol x split seed x method."""
     records = []
-    for arm, params in ARMS.items():
+    for arm in arms:
+        params = dict(ARMS[arm], n_trajectories=n_trajectories)
         data = make_planar_arm(random_state=0, **params)
         fresh = make_planar_arm(random_state=1, **params)
         everything = np.arange(len(data.X))
@@ -204,15 +205,30 @@ def main(argv=None):
     parser.add_argument(
         "--out-dir", type=Path, default=Path(__file__).parent / "results"
     )
+    parser.add_argument(
+        "--arms",
+        type=int,
+        nargs="+",
+        default=list(range(len(ARMS))),
+        help="indices of the arms to run (default: all)",
+    )
+    parser.add_argument(
+        "--n-trajectories",
+        type=int,
+        default=40,
+        help="trajectories per task space (default: the generator's 40)",
+    )
     args = parser.parse_args(argv)
     stamp = source_stamp()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        frame = run()
+        frame = run([list(ARMS)[i] for i in args.arms], args.n_trajectories)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     frame.insert(0, "commit", stamp)
     frame.to_csv(args.out_dir / "default_cases.csv", index=False)
-    print(write_markdown(frame, args.out_dir / "default_cases.md", stamp))
+    text = write_markdown(frame, args.out_dir / "default_cases.md", stamp)
+    print(text)
+    return frame, text
 
 
 if __name__ == "__main__":

@@ -824,15 +824,14 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         models). With two task spaces and no projections, each fold would
         fit one task space's directions alone; where its constraint is
         constant, that fit sees nothing off its own nullspace, and the
-        held-out score rewards a ridge that crushes the policy (on 2-D
-        toy systems it chose nUPE 1.4-1.7 where GCV gave 0.0008-0.006),
-        while on planar arms, whose constraints turn with the posture,
-        holding one out beat GCV in 14 of 15 instances
-        (``docs/settings.md``): pass ``cv=LeaveOneGroupOut()`` there. An
-        int: ``GroupKFold(cv)`` over ``groups``. A generator (its
-        ``split(X, y, groups)`` is called) or an iterable of ``(train,
-        test)`` index arrays: used as given, e.g. ``GroupKFold`` over
-        trajectories (``docs/model-selection.md``).
+        held-out score rewards a ridge that crushes the policy. Where the
+        constraints turn with the state (a robot arm's), holding one of two
+        out does work: pass ``cv=LeaveOneGroupOut()`` there
+        (``docs/settings.md`` has the measurements). An int:
+        ``GroupKFold(cv)`` over ``groups``. A generator (its ``split(X, y,
+        groups)`` is called) or an iterable of ``(train, test)`` index
+        arrays: used as given, e.g. ``GroupKFold`` over trajectories
+        (``docs/model-selection.md``).
 
     Attributes
     ----------

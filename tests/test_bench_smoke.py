@@ -285,6 +285,7 @@ def test_bench_generalisation_smoke(tmp_path):
     for family in ("toy", "planar2"):
         assert f"## {family}" in text
     assert "| noise | method | nUPE held-out |" in text and "beats direct" in text
+    assert "## By the number of task spaces" in text and "## Targets" in text
     assert " nan " not in text.lower()
     stamp = _assert_stamped(before, bench, text, [csv])
     from PIL import Image
@@ -307,3 +308,21 @@ def test_bench_mixed_groups_smoke(tmp_path):
     assert frame[frame.kind == "random per sample"].warned.all()
     csv = tmp_path / "mixed_groups.csv"
     _assert_stamped(before, bench, (tmp_path / "mixed_groups.md").read_text(), [csv])
+
+
+def test_bench_default_cases_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_default_cases.py")
+    before = bench.source_stamp()
+    frame, text = bench.main(
+        ["--arms", "1", "--n-trajectories", "6", "--out-dir", str(tmp_path)]
+    )
+    # one arm, one held-out-trajectory split, every method
+    assert list(frame.method) == list(bench.METHODS)
+    metrics = ["nUPE", "nCPE", "nUPE_fresh", "nCPE_fresh"]
+    assert np.isfinite(frame[metrics]).all().all()
+    # step 2 on the true components is better than the direct regression
+    nupe = frame.set_index("method").nUPE
+    assert nupe["true ns"] < nupe["direct"]
+    assert "| 2-link" in text and "fresh" in text
+    csv = tmp_path / "default_cases.csv"
+    _assert_stamped(before, bench, (tmp_path / "default_cases.md").read_text(), [csv])

@@ -238,3 +238,15 @@ def test_two_task_spaces_hold_out_only_with_projections(three_spaces):
         _basis(), alphas=ALPHAS, cv=LeaveOneGroupOut()
     ).fit(X, V, g)
     assert forced.n_splits_ == 2
+
+
+def test_a_pipeline_ending_in_the_cv_policy_gets_the_groups():
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import FunctionTransformer
+
+    d = make_attractor_demos(angles=(0.3, 1.4, 2.4))
+    learner = TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(_basis(), random_state=0),
+        make_pipeline(FunctionTransformer(), ConstraintConsistentPolicyCV(_basis())),
+    ).fit(d["X"], d["U"], d["groups"])
+    assert learner.policy_[-1].n_splits_ == 3

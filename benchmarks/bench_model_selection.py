@@ -1,0 +1,256 @@
+"""Does the ground-truth-free score rank settings as the truth does?
+
+``GridSearchCV`` can only tune the learner on real demonstrations if its
+score, which needs no ground truth, orders settings as their true errors
+do. On random plants of ``bench_generalisation.py`` (the same instances:
+the same seeds draw the same plants), every setting of a fixed grid is
+
+- scored by cross-validation of ``TwoStepNullspaceLearner.score`` under two
+  fold designs: ``task spaces`` (``GroupKFold`` over the task-space labels,
+  one task space per fold; only with three or more task spaces, since two
+  folds of one each leave one to train on) and ``trajectories``
+  (``GroupKFold(3)`` over the trajectories, the task-space labels routed
+  to ``fit`` and ``score`` under another name, ``docs/model-selection.md``);
+- refitted on all the training data and judged by its true nUPE on a fresh
+  data set of the same plant and policy.
+
+The grid (the defaults issue's example): step 1 with 16 or 36 RBFs per task
+space, step 2 with 100 RBFs of width ``"mean_distance"``, 0.5 or 1.0, every
+other setting at its default (step 2's ridge is chosen inside the fit by
+``ConstraintConsistentPolicyCV``). Per instance and design: the Spearman
+rank correlation between the score and minus the true nUPE, and the pick
+(the best score) against the grid's best true nUPE; the pick is *good*
+when its nUPE is at most ``max(1.5 x best, best + 1e-3)``.
+
+Usage::
+
+    python benchmarks/bench_model_selection.py --n-jobs 2
+    python benchmarks/bench_model_selection.py --families toy --n-instances 1 \\
+        --n-trajectories 10 --out-dir /tmp/ms
+
+Writes ``model_selection.csv`` (one row per family x instance x design x
+setting) and ``model_selection.md`` to ``--out-dir`` (default
+``benchmarks/results``), stamped with the commit.
+"""
+
+import argparse
+import itertools
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import joblib
+import numpy as np
+import pandas as pd
+import sklearn
+from scipy.stats import spearmanr
+from sklearn.base import clone
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.model_selection import GridSearchCV, GroupKFold
+from threadpoolctl import threadpool_limits
+
+from sklearn_nullspace import (
+    ConstraintConsistentPolicyCV,
+    NullspaceComponentRegressor,
+    RBFFeatures,
+    TwoStepNullspaceLearner,
+)
+from sklearn_nullspace.metrics import unconstrained_policy_error
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_generalisation as gen  # noqa: E402
+from _common import commit_line, source_stamp  # noqa: E402
+
+FAMILIES = ("toy", "planar2", "planar3", "planar4")
+STEP1_RBFS = (16, 36)
+WIDTHS = ("mean_distance", 0.5, 1.0)
+DESIGNS = ("task spaces", "trajectories")
+N_TRAJECTORY_FOLDS = 3
+
+
+def _grid():
+    return {
+        "nullspace__basis__n_centers": list(STEP1_RBFS),
+        "policy__basis__width": list(WIDTHS),
+    }
+
+
+def _learner(seed):
+    return TwoStepNullspaceLearner(
+        NullspaceComponentRegressor(RBFFeatures(36), random_state=seed),
+        ConstraintConsistentPolicyCV(
+            RBFFeatures(100, random_state=seed), random_state=seed
+        ),
+    )
+
+
+def _cv_scores(learner, design, X, U, groups, trajectory):
+    """Mean held-out score of every grid setting (in ParameterGrid order)."""
+    with sklearn.config_context(enable_metadata_routing=True):
+        if design == "task spaces":
+            search = GridSearchCV(
+                learner, _grid(), cv=GroupKFold(len(np.unique(groups))), refit=False
+            )
+            search.fit(X, U, groups=groups)
+        else:
+            est = clone(learner)
+            est.set_fit_request(groups="task_space")
+            est.set_score_request(groups="task_space")
+            search = GridSearchCV(
+                est, _grid(), cv=GroupKFold(N_TRAJECTORY_FOLDS), refit=False
+            )
+            search.fit(X, U, groups=trajectory, task_space=groups)
+    return search.cv_results_["params"], search.cv_results_["mean_test_score"]
+
+
+def run_instance(family, instance, seed, sizes):
+    """Scores and true errors of every setting on one instance (no noise)."""
+    draw, make, _, _ = gen.FAMILY_DEFS[family]
+    rng = np.random.RandomState([seed, gen.FAMILIES.index(family), instance])
+    spec = draw(rng)
+    data_seed, fresh_seed, model_seed = (int(s) for s in rng.randint(2**31 - 1, size=3))
+    n_trajectories, n_steps = sizes[family]
+    data = make(spec, n_trajectories, n_steps, 0.0, data_seed)
+    fresh = make(spec, n_trajectories, n_steps, 0.0, fresh_seed)
+    X, U, groups = data.X, data.U, data.groups
+    learner = _learner(model_seed)
+    start = time.perf_counter()
+    truth = {}
+    for params in itertools.product(*_grid().values()):
+        setting = dict(zip(_grid(), params, strict=True))
+        est = clone(learner).set_params(**setting).fit(X, U, groups)
+        truth[params] = unconstrained_policy_error(fresh.pi, est.predict(fresh.X))
+    rows = []
+    for design in DESIGNS:
+        if design == "task spaces" and len(np.unique(groups)) < 3:
+            continue
+        params, scores = _cv_scores(learner, design, X, U, groups, data.trajectory)
+        for setting, score in zip(params, scores, strict=True):
+            key = tuple(setting[name] for name in _grid())
+            rows.append(
+                dict(
+                    family=family,
+                    instance=instance,
+                    n_task_spaces=len(np.unique(groups)),
+                    design=design,
+                    step1_rbfs=setting["nullspace__basis__n_centers"],
+                    policy_width=str(setting["policy__basis__width"]),
+                    score=float(score),
+                    nUPE_fresh=truth[key],
+                )
+            )
+    for row in rows:
+        row["seconds"] = time.perf_counter() - start
+    return rows
+
+
+def summarise(frame):
+    """Per family x instance x design: Spearman, the pick and the best."""
+    out = []
+    for (family, instance, design), sub in frame.groupby(
+        ["family", "instance", "design"], sort=False
+    ):
+        best = sub.nUPE_fresh.min()
+        pick = sub.nUPE_fresh.iloc[int(np.argmax(sub.score.to_numpy()))]
+        rho = spearmanr(sub.score, -sub.nUPE_fresh).statistic
+        out.append(
+            dict(
+                family=family,
+                instance=instance,
+                design=design,
+                spearman=float(rho),
+                pick_nUPE=pick,
+                best_nUPE=best,
+                pick_ratio=pick / best,
+                good_pick=bool(pick <= max(1.5 * best, best + 1e-3)),
+            )
+        )
+    return pd.DataFrame(out)
+
+
+def write_markdown(frame, path, *, stamp, argv, wall):
+    summary = summarise(frame)
+    lines = [
+        "# Does the ground-truth-free score rank settings as the truth does?",
+        "",
+        commit_line(stamp),
+        "",
+        "Produced by `python benchmarks/bench_model_selection.py"
+        + "".join(f" {a}" for a in argv)
+        + f"` (wall time {wall / 60:.1f} min); the module docstring has the "
+        "grid, the fold designs and the instances (those of "
+        "`bench_generalisation.py`, no noise). Per family and design: the "
+        "median (and minimum) over instances of the Spearman correlation "
+        "between the CV score and minus the true nUPE on fresh data, the "
+        "instances whose pick is good (true nUPE at most max(1.5x the grid's "
+        "best, best + 1e-3)), and the median ratio of the pick's nUPE to the "
+        "best. Targets: median correlation at least 0.8, good picks in at "
+        "least 80 % of instances.",
+        "",
+        "| family | design | instances | Spearman median (min) | good picks | "
+        "pick / best, median (max) | targets |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for (family, design), sub in summary.groupby(["family", "design"], sort=False):
+        rho, good = sub.spearman.median(), sub.good_pick.mean()
+        met = "met" if rho >= 0.8 and good >= 0.8 else "NOT met"
+        lines.append(
+            f"| {family} | {design} | {len(sub)} | {rho:.2f} ({sub.spearman.min():.2f})"
+            f" | {int(sub.good_pick.sum())} / {len(sub)} | "
+            f"{sub.pick_ratio.median():.3g} ({sub.pick_ratio.max():.3g}) | {met} |"
+        )
+    lines.append("")
+    text = "\n".join(lines)
+    path.write_text(text)
+    return text
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--families", nargs="+", choices=FAMILIES, default=list(FAMILIES)
+    )
+    parser.add_argument("--n-instances", type=int, default=10)
+    parser.add_argument("--n-jobs", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n-trajectories", type=int, default=None)
+    parser.add_argument(
+        "--out-dir", type=Path, default=Path(__file__).parent / "results"
+    )
+    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    sizes = dict(gen.SIZES)
+    if args.n_trajectories is not None:
+        sizes = {f: (args.n_trajectories, s) for f, (_, s) in sizes.items()}
+    stamp = source_stamp()
+    start = time.perf_counter()
+
+    def task(family, instance):
+        with threadpool_limits(1), warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            warnings.simplefilter("ignore", UserWarning)
+            return run_instance(family, instance, args.seed, sizes)
+
+    results = joblib.Parallel(n_jobs=args.n_jobs)(
+        joblib.delayed(task)(family, i)
+        for family in args.families
+        for i in range(args.n_instances)
+    )
+    frame = pd.DataFrame([row for rows in results for row in rows])
+    frame.insert(0, "commit", stamp)
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(args.out_dir / "model_selection.csv", index=False)
+    text = write_markdown(
+        frame,
+        args.out_dir / "model_selection.md",
+        stamp=stamp,
+        argv=argv,
+        wall=time.perf_counter() - start,
+    )
+    print(text)
+    return frame, text
+
+
+if __name__ == "__main__":
+    main()
