@@ -630,7 +630,7 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         "- Novel, step-2 ridge by CV: the same step 1; step 2 is "
         "`ConstraintConsistentPolicyCV(RBFFeatures(36, centers='grid'), "
         "cv=GroupKFold(5))`, its relative ridge chosen from "
-        f"{list(make_cv_policy().alphas)} by 5-fold trajectory-wise CV of the "
+        "1e-16 ... 1e-1 (decades) by 5-fold trajectory-wise CV of the "
         "ground-truth-free `ConstraintConsistentPolicy.score` on the training "
         "points' step-1 outputs. Not in the paper (hence no paper column).",
         "- Direct: `make_pipeline(RBFFeatures(36, centers='grid'), Ridge(alpha=1e-8))` "

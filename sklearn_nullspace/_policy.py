@@ -788,7 +788,7 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
 
 
 #: The default relative ridges of :class:`ConstraintConsistentPolicyCV`.
-DEFAULT_ALPHAS = tuple(10.0 ** np.arange(-12, 0))
+DEFAULT_ALPHAS = tuple(10.0 ** np.arange(-16, 0))
 
 
 class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
@@ -810,7 +810,7 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
     ----------
     basis, model, sigma2, weighting, random_state
         As for :class:`ConstraintConsistentPolicy`.
-    alphas : array-like of float, default=10**arange(-12, 0)
+    alphas : array-like of float, default=10**arange(-16, 0)
         Candidate ridges, *relative*: the penalty is ``alpha`` times the
         mean eigenvalue of the design's normal matrix (of each fold's and of
         the final fit's; of each local model's for ``"local_linear"``), so a
