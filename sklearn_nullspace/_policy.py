@@ -608,29 +608,38 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         X, V, w, rows = self._problem(X, V, w, projections)
         if layout is None:
             layout = self._layout(X)
-        path = []
+        return self._solve_path(
+            self._factors(X, V, w, rows, layout), layout, alphas, relative
+        )
+
+    def _factors(self, X, V, w, rows, layout):
+        """The objective's factors: one (``"parametric"``) or one per local model."""
         if self.model == "parametric":
-            self.basis_ = layout
             # Features made block by block inside the factorisation: memory
             # stays at one block, whatever the number of samples.
-            factor = _ConsistentFactor(
-                lambda start, stop: layout.transform(X[start:stop]), V, w, rows=rows
-            )
-            for k, alpha in enumerate(alphas):
-                est = self if k == 0 else copy.copy(self)
-                est.coef_, est.alpha_ = factor.solve(alpha, relative)
-                path.append(est)
-            return path
-        self.centers_ = layout
+            return [
+                _ConsistentFactor(
+                    lambda start, stop: layout.transform(X[start:stop]), V, w, rows=rows
+                )
+            ]
         weights = receptive_weights(X, layout, self.sigma2) * w[:, None]
-        factors = _local_factors(
+        return _local_factors(
             X, layout, weights, _DirectionRows(V) if rows is None else rows
         )
+
+    def _solve_path(self, factors, layout, alphas, relative):
+        """``self`` and shallow copies, each solved for one of ``alphas``."""
+        path = []
         for k, alpha in enumerate(alphas):
             est = self if k == 0 else copy.copy(self)
             fits = [factor.solve(alpha, relative) for factor in factors]
-            est.local_coefs_ = np.stack([coef for coef, _ in fits])
-            est.alpha_ = np.array([a for _, a in fits])
+            if self.model == "parametric":
+                est.basis_ = layout
+                est.coef_, est.alpha_ = fits[0]
+            else:
+                est.centers_ = layout
+                est.local_coefs_ = np.stack([coef for coef, _ in fits])
+                est.alpha_ = np.array([a for _, a in fits])
             path.append(est)
         return path
 
@@ -933,9 +942,10 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         N = None
         if projections is not None:
             N = _check_projections(projections, *V.shape)
-        kept_X = self._problem(X, V, w, N)[0]
+        kept_X, kept_V, kept_w, rows = self._problem(X, V, w, N)
         layout = self._layout(kept_X)
         splits = self._splits(X, V, groups, projected=N is not None)
+        factors = None
         if splits:
             scores = np.array(
                 [
@@ -952,15 +962,20 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
             results = {f"split{i}_test_score": s for i, s in enumerate(scores)}
             results.update(std_test_score=np.nanstd(scores, axis=0))
         else:
-            mean = -self._gcv_path(X, V, w, N, alphas, layout)
+            # GCV needs only the factors of the whole fit, kept for the solve.
+            factors = self._factors(kept_X, kept_V, kept_w, rows, layout)
+            mean = -sum(
+                _gcv(f.svals, f.proj, f.total, f.n_eff, alphas * f.scale)
+                for f in factors
+            )
             results = {}
         # Exact ties (noise-free data often score 1 for every small ridge)
         # keep the strongest ridge: the smoother policy explains them as well.
         tied = np.flatnonzero(mean == np.max(mean))
         best = int(tied[np.argmax(alphas[tied])])
-        (fitted,) = self._fit_path(
-            X, V, w, [alphas[best]], N, relative=True, layout=layout
-        )
+        if factors is None:
+            factors = self._factors(kept_X, kept_V, kept_w, rows, layout)
+        self._solve_path(factors, layout, [alphas[best]], relative=True)
         self._y_1d = y_1d
         self.penalty_ = self.alpha_
         self.alpha_ = float(alphas[best])
@@ -1004,27 +1019,3 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
             except ValueError:  # zero weight or variance in the held-out part
                 pass
         return scores
-
-    def _gcv_path(self, X, V, w, N, alphas, layout):
-        """GCV of every candidate on all samples (summed over the local models)."""
-        kept_X, kept_V, kept_w, rows = self._problem(X, V, w, N)
-        if self.model == "parametric":
-            factors = [
-                _ConsistentFactor(
-                    lambda start, stop: layout.transform(kept_X[start:stop]),
-                    kept_V,
-                    kept_w,
-                    rows=rows,
-                )
-            ]
-        else:
-            weights = receptive_weights(kept_X, layout, self.sigma2) * kept_w[:, None]
-            factors = _local_factors(
-                kept_X,
-                layout,
-                weights,
-                _DirectionRows(kept_V) if rows is None else rows,
-            )
-        return sum(
-            _gcv(f.svals, f.proj, f.total, f.n_eff, alphas * f.scale) for f in factors
-        )
