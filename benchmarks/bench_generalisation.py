@@ -404,14 +404,22 @@ def _best_ridge(X, ns, seed, test):
     return path[best], float(ORACLE_GRID[best]), time.perf_counter() - start
 
 
-def run_instance(family, instance, noise, seed, sizes):
-    """Fit and score every method on one instance at one noise level.
+def draw_instance(family, instance, noise, seed, sizes):
+    """One instance: its data, the split, the held-out truth, the fresh data.
 
-    Returns one row (a dict) per method.
+    The instance (plant, data seeds) depends on the family and index only,
+    so every noise level sees the same plant and noise-free trajectories.
+
+    Returns
+    -------
+    instance : Bunch
+        ``spec`` (the drawn plant), ``data`` (at the noise level), ``train``
+        and ``held`` (row indices of the trajectory split), ``test`` (the
+        held-out rows at the noise-free states: ``X``, ``pi``, ``N``, ``ns``,
+        ``groups``), ``fresh`` (noise-free data of another seed) and
+        ``model_seed``.
     """
-    draw, make, candidate_rows, make_direct = FAMILY_DEFS[family]
-    # the instance (plant, data seeds) depends on the family and index only,
-    # so every noise level sees the same plant and noise-free trajectories
+    draw, make, _, _ = FAMILY_DEFS[family]
     rng = np.random.RandomState([seed, FAMILIES.index(family), instance])
     spec = draw(rng)
     data_seed, fresh_seed, model_seed = (int(s) for s in rng.randint(2**31 - 1, size=3))
@@ -421,7 +429,6 @@ def run_instance(family, instance, noise, seed, sizes):
     fresh = make(spec, n_trajectories, n_steps, 0.0, fresh_seed)
     split = GroupShuffleSplit(n_splits=1, test_size=TEST_SIZE, random_state=model_seed)
     train, held = next(split.split(data.X, groups=data.trajectory))
-    X, U, g = data.X[train], data.U[train], data.groups[train]
     # scored at the noise-free states: the learnt policy against the true one
     test = Bunch(
         X=clean.X[held],
@@ -430,6 +437,27 @@ def run_instance(family, instance, noise, seed, sizes):
         ns=clean.ns[held],
         groups=clean.groups[held],
     )
+    return Bunch(
+        spec=spec,
+        data=data,
+        train=train,
+        held=held,
+        test=test,
+        fresh=fresh,
+        model_seed=model_seed,
+    )
+
+
+def run_instance(family, instance, noise, seed, sizes):
+    """Fit and score every method on one instance at one noise level.
+
+    Returns one row (a dict) per method.
+    """
+    _, _, candidate_rows, make_direct = FAMILY_DEFS[family]
+    drawn = draw_instance(family, instance, noise, seed, sizes)
+    spec, data, train, held = drawn.spec, drawn.data, drawn.train, drawn.held
+    test, fresh, model_seed = drawn.test, drawn.fresh, drawn.model_seed
+    X, U, g = data.X[train], data.U[train], data.groups[train]
     base = dict(
         family=family,
         instance=instance,

@@ -90,7 +90,7 @@ class E1Problem:
         self.refine_penalty = None
         if smoothing > 0 and curvature is not None:
             self.refine_penalty = smoothing_penalty(
-                curvature(self.basis), smoothing, self.scale, self.penalty
+                curvature(self.basis), smoothing, self.penalty
             )
         mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
         self.eps2 = 1e-12 * mean_sq

@@ -104,8 +104,11 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         receptive fields of variance ``sigma2`` (paper Sec. III-B); use it
         when no global feature map suits the states.
     sigma2 : float, default=0.25
-        Receptive-field variance of the local linear models, in squared
-        units of ``X``. Unused with ``model="parametric"``.
+        Receptive-field variance of the local linear models, absolute: in
+        squared units of ``X`` (states in other units need ``sigma2`` scaled
+        by the square of the conversion factor). Unused with
+        ``model="parametric"``, whose default basis places and sizes its
+        features from the data.
     init : {"auto", "direct", "differences"}, default="auto"
         Starting fits: ``"direct"`` is the least-squares fit of ``u`` (the
         authors' toolbox), ``"differences"`` the local-differences estimates
@@ -132,15 +135,17 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         the fit is a continuation from the direct fit, ``mu = 1, 10^-0.5,
         ...`` down to ``anchor``, and ``init``, ``n_restarts`` and
         ``smoothing`` are unused.
-    smoothing : float, default=3e-7
+    smoothing : float, default=1e-3
         Weight of a curvature penalty that refines the kept fit of the
-        parametric model: ``smoothing`` times the squared norm of the actions
-        times the summed squared second derivatives of ``v`` at the training
-        states (normalised so that a unit-norm coefficient direction costs
-        one on average). E1 hardly constrains ``v`` where a single
-        trajectory passes, and the penalty chooses the smoothest ``v`` there.
-        0 turns it off; larger values bias well-determined fits. No effect
-        with ``model="local_linear"``.
+        parametric model. The penalty is the summed squared second
+        derivatives of ``v`` at the training states, normalised so that a
+        ``v`` of average roughness costs ``smoothing`` times its own squared
+        norm summed over the samples: dimensionless, so the fit does not
+        depend on the units of ``X`` or ``y`` or on the number of samples.
+        E1 hardly constrains ``v`` where a single trajectory passes, and the
+        penalty chooses the smoothest ``v`` there. 0 turns it off; larger
+        values bias well-determined fits. No effect with
+        ``model="local_linear"``.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10
@@ -233,7 +238,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         n_restarts=4,
         alpha=0.0,
         anchor=0.0,
-        smoothing=3e-7,
+        smoothing=1e-3,
         max_iter=300,
         tol=1e-10,
         n_jobs=None,

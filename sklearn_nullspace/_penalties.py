@@ -3,10 +3,11 @@
 Both are quadratic in the orthonormal coefficients ``C`` of ``v(x) = C q(x)``
 (``q`` the orthonormalised features, :class:`~sklearn_nullspace._lm.Orthonormal`):
 
-- the *curvature* penalty ``smoothing * scale * sum_i C_i P C_i^T``, with
-  ``P`` the Gram matrix of the features' second derivatives at the training
-  states (:func:`curvature_gram`), chooses the smoothest ``v`` where E1
-  leaves it free (where a single trajectory passes);
+- the *curvature* penalty ``smoothing * sum_i C_i P C_i^T``, with ``P`` the
+  Gram matrix of the features' second derivatives at the training states
+  (:func:`curvature_gram`) normalised to a mean eigenvalue of one, chooses
+  the smoothest ``v`` where E1 leaves it free (where a single trajectory
+  passes);
 - the *anchor* ``mu sum_n w_n ||v_n - v_direct(x_n)||^2 = mu ||C - C_direct||^2``
   keeps ``v`` near the direct (least-squares) fit of the actions, which
   selects the largest consistent component where the nullspace has more
@@ -95,13 +96,15 @@ def curvature_gram(transform, X, ortho, rel_step=_CURVATURE_STEP):
     return P
 
 
-def smoothing_penalty(P, smoothing, scale, ridge=None):
+def smoothing_penalty(P, smoothing, ridge=None):
     """The refinement's penalty matrix from a curvature Gram ``P``.
 
-    ``P`` is normalised to a mean eigenvalue of one (a unit-norm coefficient
-    direction costs one on average) and scaled by ``smoothing`` times
-    ``scale``, the weighted sum of squares of the actions, so that the
-    penalty and E1 are in the same units. The ridge, if any, is added on the
+    ``P`` is normalised to a mean eigenvalue of one and scaled by
+    ``smoothing``. In orthonormal coordinates ``||C||^2 = sum_n w_n ||v_n||^2``,
+    so a ``v`` of average roughness is charged ``smoothing`` times its own
+    weighted energy: the penalty is in E1's units whatever the units of the
+    actions, the number of samples or the scale of the weights, and
+    ``smoothing`` is dimensionless. The ridge, if any, is added on the
     diagonal.
 
     Returns
@@ -112,7 +115,7 @@ def smoothing_penalty(P, smoothing, scale, ridge=None):
     mean_eig = np.trace(P) / len(P)
     if mean_eig <= 0:
         return None
-    P = smoothing * scale * P / mean_eig
+    P = smoothing * P / mean_eig
     if ridge is not None:
         P[np.diag_indices_from(P)] += ridge
     return P

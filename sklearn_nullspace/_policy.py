@@ -445,7 +445,8 @@ class ConstraintConsistentPolicy(MultiOutputMixin, RegressorMixin, BaseEstimator
         ``"parametric"``: ``pi(x) = W phi(x)``; ``"local_linear"``: locally
         weighted linear models with receptive-field variance ``sigma2``.
     sigma2 : float, default=0.25
-        Receptive-field variance of the local linear models.
+        Receptive-field variance of the local linear models, absolute: in
+        squared units of ``X``.
     alpha : float or "gcv", default="gcv"
         Ridge penalty ``alpha * ||W||^2`` on the weights, or ``"gcv"`` to choose
         it by generalised cross-validation (closed form, no refits). The

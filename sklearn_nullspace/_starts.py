@@ -82,6 +82,10 @@ def local_nullspace_targets(X, U, rank, n_neighbors=NEIGHBOURS):
 def _remove_task_directions(X, U, rows, idx, ranks, outs):
     """One block of rows of :func:`local_nullspace_targets` (neighbours ``idx``)."""
     offsets = X[idx] - X[rows, None, :]
+    # In units of each neighbourhood's spread, so that the ridge below (and
+    # hence the targets) do not depend on the units of X.
+    spread = np.sqrt(np.mean(offsets**2, axis=(1, 2), keepdims=True))
+    offsets /= np.where(spread > 0, spread, 1.0)
     design = np.concatenate([np.ones(offsets.shape[:2] + (1,)), offsets], axis=2)
     design_t = design.transpose(0, 2, 1)
     # Batched matmul, not einsum: several times faster for these small products.

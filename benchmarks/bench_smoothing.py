@@ -1,0 +1,179 @@
+"""Step 1's curvature penalty (``smoothing``) on the bench's plant families.
+
+``NullspaceComponentRegressor(smoothing=...)`` weighs a curvature penalty
+against E1 in the refinement of the kept fit. The weight is dimensionless
+(the penalty charges a ``v`` of average roughness ``smoothing`` times its own
+energy), so one default should serve any plant, units and number of
+samples. This script measures which: on the instances of
+``bench_generalisation.py`` (every family, no noise, the same plants, splits
+and seeds), it fits step 1 with each weight of a fixed grid and the
+learner's default step 2 on it, and reports per family
+
+- ``E_ns`` of step 1 on its training samples and on the held-out
+  trajectories (``predict_nullspace`` of the learner), against the true
+  nullspace components;
+- the default learner's nUPE on the held-out trajectories and on fresh data;
+- the step-1 fit time.
+
+Usage::
+
+    python benchmarks/bench_smoothing.py --n-instances 10 --n-jobs 2
+    python benchmarks/bench_smoothing.py --families toy --n-instances 1 \\
+        --n-trajectories 10 --smoothing 0 1e-3 --out-dir /tmp/b
+
+Writes ``smoothing.csv`` (one row per family x instance x weight) and
+``smoothing.md`` to ``--out-dir`` (default ``benchmarks/results``), stamped
+with the commit.
+"""
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import joblib
+import pandas as pd
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.frozen import FrozenEstimator
+from threadpoolctl import threadpool_limits
+
+from sklearn_nullspace import NullspaceComponentRegressor, TwoStepNullspaceLearner
+from sklearn_nullspace.metrics import nullspace_error, unconstrained_policy_error
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_generalisation as gen  # noqa: E402
+from _common import commit_line, source_stamp  # noqa: E402
+
+SMOOTHINGS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
+
+
+def run_instance(family, instance, smoothings, seed, sizes):
+    """Step 1 at every weight on one instance (no noise); one row per weight."""
+    drawn = gen.draw_instance(family, instance, 0.0, seed, sizes)
+    data, train, test = drawn.data, drawn.train, drawn.test
+    X, U, g = data.X[train], data.U[train], data.groups[train]
+    rows = []
+    for smoothing in smoothings:
+        start = time.perf_counter()
+        step1 = NullspaceComponentRegressor(
+            smoothing=smoothing, random_state=drawn.model_seed
+        ).fit(X, U, groups=g)
+        seconds = time.perf_counter() - start
+        learner = TwoStepNullspaceLearner(FrozenEstimator(step1)).fit(X, U, g)
+        rows.append(
+            dict(
+                family=family,
+                instance=instance,
+                smoothing=smoothing,
+                E_ns_train=nullspace_error(data.ns[train], step1.predict(X, groups=g)),
+                E_ns_heldout=nullspace_error(
+                    test.ns, learner.predict_nullspace(test.X, test.groups)
+                ),
+                nUPE_heldout=unconstrained_policy_error(
+                    test.pi, learner.predict(test.X)
+                ),
+                nUPE_fresh=unconstrained_policy_error(
+                    drawn.fresh.pi, learner.predict(drawn.fresh.X)
+                ),
+                step1_seconds=seconds,
+            )
+        )
+    return rows
+
+
+def write_markdown(frame, path, *, stamp, argv, wall):
+    lines = [
+        "# Step 1's smoothing weight on the bench's plant families",
+        "",
+        commit_line(stamp),
+        "",
+        "Produced by `python benchmarks/bench_smoothing.py"
+        + "".join(f" {a}" for a in argv)
+        + f"` (wall time {wall / 60:.1f} min); the instances are "
+        "`bench_generalisation.py`'s (no noise). Per family and weight: the "
+        "median (90th percentile) over instances of step 1's E_ns on its "
+        "training samples and on the held-out trajectories, of the default "
+        "learner's nUPE on the held-out trajectories and on fresh data, and "
+        "the median step-1 fit time; `best` counts the instances where the "
+        "weight's held-out nUPE is within 1.5x of the best weight's.",
+        "",
+        "| family | smoothing | E_ns train | E_ns held-out | nUPE held-out | "
+        "nUPE fresh | best | step 1 s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    best = frame.groupby(["family", "instance"]).nUPE_heldout.transform("min")
+    frame = frame.assign(near_best=frame.nUPE_heldout <= 1.5 * best)
+    for (family, smoothing), sub in frame.groupby(["family", "smoothing"], sort=False):
+        cells = [
+            f"{sub[c].median():.2g} ({sub[c].quantile(0.9):.2g})"
+            for c in ("E_ns_train", "E_ns_heldout", "nUPE_heldout", "nUPE_fresh")
+        ]
+        lines.append(
+            f"| {family} | {smoothing:g} | "
+            + " | ".join(cells)
+            + f" | {int(sub.near_best.sum())} / {len(sub)}"
+            + f" | {sub.step1_seconds.median():.2g} |"
+        )
+    lines.append("")
+    text = "\n".join(lines)
+    path.write_text(text)
+    return text
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--families", nargs="+", choices=gen.FAMILIES, default=list(gen.FAMILIES)
+    )
+    parser.add_argument("--n-instances", type=int, default=10)
+    parser.add_argument("--smoothing", type=float, nargs="+", default=list(SMOOTHINGS))
+    parser.add_argument("--n-jobs", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n-trajectories", type=int, default=None)
+    parser.add_argument(
+        "--out-dir", type=Path, default=Path(__file__).parent / "results"
+    )
+    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    sizes = dict(gen.SIZES)
+    if args.n_trajectories is not None:
+        sizes = {f: (args.n_trajectories, s) for f, (_, s) in sizes.items()}
+    stamp = source_stamp()
+    start = time.perf_counter()
+
+    def task(family, instance):
+        with threadpool_limits(1), warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            warnings.simplefilter("ignore", UserWarning)
+            return run_instance(family, instance, args.smoothing, args.seed, sizes)
+
+    # the slowest family first, so that the workers finish together
+    families = sorted(args.families, key=gen.FAMILIES.index, reverse=True)
+    results = joblib.Parallel(n_jobs=args.n_jobs)(
+        joblib.delayed(task)(family, i)
+        for family in families
+        for i in range(args.n_instances)
+    )
+    frame = pd.DataFrame([row for rows in results for row in rows])
+    frame.insert(0, "commit", stamp)
+    frame["family"] = pd.Categorical(
+        frame.family, categories=gen.FAMILIES, ordered=True
+    )
+    frame = frame.sort_values(["family", "instance", "smoothing"])
+    frame["family"] = frame.family.astype(str)
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(args.out_dir / "smoothing.csv", index=False)
+    text = write_markdown(
+        frame,
+        args.out_dir / "smoothing.md",
+        stamp=stamp,
+        argv=argv,
+        wall=time.perf_counter() - start,
+    )
+    print(text)
+    return frame, text
+
+
+if __name__ == "__main__":
+    main()
