@@ -43,7 +43,7 @@ import warnings
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Ridge
-from sklearn.model_selection import train_test_split
+from sklearn.model_selection import GroupShuffleSplit, train_test_split
 from sklearn.pipeline import make_pipeline
 
 from paper._common import (
@@ -80,6 +80,7 @@ __all__ = [
     "SEEN_TASK_SPACES",
     "UNSEEN_TASK_SPACES",
     "evaluate_trial",
+    "make_cv_policy",
     "make_direct",
     "make_learner",
     "plot_fig5",
@@ -214,6 +215,43 @@ def _unseen_metrics(row, model, unseen):
         )
 
 
+def make_cv_policy(seed, n_rbf=N_RBF):
+    """Step 2 with its relative ridge chosen by holding out each task space.
+
+    The library's default step 2, on the paper's ``n_rbf`` RBFs; the CV rows
+    fit it on a variant's step-1 components.
+    """
+    return ConstraintConsistentPolicyCV(RBFFeatures(n_rbf), random_state=seed)
+
+
+def _fit_methods(X, U, groups, seed, n_rbf, variants):
+    """Fit Direct and every two-step variant with its CV twin.
+
+    Returns
+    -------
+    fitted : dict
+        method -> (fitted model, fit seconds); a CV row's seconds include its
+        variant's step 1, whose fit it reuses.
+    """
+    start = time.perf_counter()
+    direct = make_direct(seed, n_rbf).fit(X, U)
+    fitted = {"direct": (direct, time.perf_counter() - start)}
+    for variant in variants:
+        step1_rbfs = {"novel": n_rbf, "novel_36": N_RBF_36}[variant]
+        with warnings.catch_warnings():
+            # Recorded in the converged_* columns instead.
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            start = time.perf_counter()
+            learner = make_learner(seed, step1_rbfs, n_rbf).fit(X, U, groups)
+            seconds = time.perf_counter() - start
+        fitted[variant] = (learner, seconds)
+        start = time.perf_counter()
+        V = learner.nullspace_.predict(X, groups)
+        policy = make_cv_policy(seed, n_rbf).fit(X, V, groups)
+        fitted[f"{variant}_cv"] = (policy, seconds + time.perf_counter() - start)
+    return fitted
+
+
 def evaluate_trial(
     seed,
     *,
@@ -225,10 +263,16 @@ def evaluate_trial(
 ):
     """One trial: draw the data, split, fit every method, score the test points.
 
+    The methods are fitted twice: on the paper's split (a random 10 % of the
+    points held out), which all tables score, and on a split that holds out
+    10 % of the trajectories whole (``GroupShuffleSplit``), which the
+    ``nUPE_traj`` and ``nCPE_traj`` columns score: the policy on motions it
+    has not seen, as a user meets it.
+
     Parameters
     ----------
     seed : int
-        Seeds the data, the split, the unseen-task data and the learners.
+        Seeds the data, the splits, the unseen-task data and the learners.
     n_rbf : int, default=100
         RBFs of Direct, of step 2, and of step 1 of ``"novel"``.
     variants : sequence of {"novel", "novel_36"}, default=("novel", "novel_36")
@@ -242,15 +286,17 @@ def evaluate_trial(
     Returns
     -------
     rows : list of dict
-        One row per method (``"direct"`` and the variants) with per task
-        space ``E_ns_*`` and ``E1_*`` (test points), ``nUPE`` and ``nCPE``
-        (test points), ``nCPE_x``, ``nCPE_y``, ``nCPE_theta`` (unseen task
-        spaces), ``fit_seconds``, and for the two-step rows per task space
-        the training E1 (``train_E1_*``), LM iterations (``n_iter_*``) and
-        convergence (``converged_*``), the step-2 ridge ``alpha``.
+        One row per method (``"direct"``, the variants and their ``"_cv"``
+        twins) with per task space ``E_ns_*`` and ``E1_*`` (test points),
+        ``nUPE`` and ``nCPE`` (test points), ``nUPE_traj`` and ``nCPE_traj``
+        (held-out trajectories), ``nCPE_x``, ``nCPE_y``, ``nCPE_theta``
+        (unseen task spaces), ``fit_seconds``, and for the two-step rows per
+        task space the training E1 (``train_E1_*``), LM iterations
+        (``n_iter_*``) and convergence (``converged_*``), the step-2 ridge
+        ``alpha`` (absolute for the GCV rows, relative for the CV rows).
     models : dict
-        Only with ``return_models=True``: method -> fitted estimator, and
-        ``"true"`` -> the true policy.
+        Only with ``return_models=True``: method -> fitted estimator (paper
+        split), and ``"true"`` -> the true policy.
     """
     kw = dict(n_trajectories=n_trajectories, n_steps=n_steps, random_state=seed)
     data = make_planar_arm(**kw)
@@ -264,82 +310,75 @@ def evaluate_trial(
     ns_t, pi_t, N_t = data.ns[test], data.pi[test], data.N[test]
     base = {"seed": seed, "n_rbf": n_rbf}
     models = {"true": data.policy}
+    fitted = _fit_methods(X, U, groups, seed, n_rbf, variants)
+    by_trajectory = _held_out_trajectory_scores(data, seed, n_rbf, variants)
 
     rows = []
-    start = time.perf_counter()
-    direct = make_direct(seed, n_rbf).fit(X, U)
-    seconds = time.perf_counter() - start
-    pred = direct.predict(Xt)
-    row = dict(base, method="direct", step1_rbfs=np.nan)
-    _space_metrics(row, ns_t, Ut, pred, gt)
-    row.update(
-        nUPE=unconstrained_policy_error(pi_t, pred),
-        nCPE=constrained_policy_error(pi_t, pred, N_t),
-    )
-    _unseen_metrics(row, direct, unseen)
-    row.update(alpha=1e-8, fit_seconds=seconds)
-    rows.append(row)
-    models["direct"] = direct
-
-    for variant in variants:
-        step1_rbfs = {"novel": n_rbf, "novel_36": N_RBF_36}[variant]
-        with warnings.catch_warnings():
-            # Recorded in the converged_* columns instead.
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            start = time.perf_counter()
-            learner = make_learner(seed, step1_rbfs, n_rbf).fit(X, U, groups)
-            seconds = time.perf_counter() - start
-        step1 = learner.nullspace_
-        ns_pred = learner.predict_nullspace(Xt, gt)
-        pi_pred = learner.predict(Xt)
-        row = dict(base, method=variant, step1_rbfs=step1_rbfs)
+    for method, (model, seconds) in fitted.items():
+        models[method] = model
+        two_step = method in variants
+        pred = model.predict(Xt)
+        row = dict(base, method=method, step1_rbfs=np.nan)
+        if method != "direct":
+            row["step1_rbfs"] = {"novel": n_rbf, "novel_36": N_RBF_36}[
+                method.removesuffix("_cv")
+            ]
+        # Table III: step 1's prediction; Direct's is its prediction of u
+        # (as in the paper), and a CV row shares its variant's step 1.
+        step1 = fitted[method.removesuffix("_cv")][0]
+        ns_pred = pred if method == "direct" else step1.predict_nullspace(Xt, gt)
         _space_metrics(row, ns_t, Ut, ns_pred, gt)
         row.update(
-            nUPE=unconstrained_policy_error(pi_t, pi_pred),
-            nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
+            nUPE=unconstrained_policy_error(pi_t, pred),
+            nCPE=constrained_policy_error(pi_t, pred, N_t),
+            **by_trajectory[method],
         )
-        _unseen_metrics(row, learner, unseen)
-        row.update(alpha=float(np.mean(learner.policy_.alpha_)), fit_seconds=seconds)
-        for g, e, it, ok in zip(
-            step1.groups_,
-            step1.training_error_,
-            step1.n_iter_,
-            step1.converged_,
-            strict=True,
-        ):
-            row.update(
-                {
-                    f"train_E1_{g}": float(e),
-                    f"n_iter_{g}": int(it),
-                    f"converged_{g}": bool(ok),
-                }
-            )
+        _unseen_metrics(row, model, unseen)
+        if method == "direct":
+            alpha = 1e-8
+        elif two_step:
+            alpha = float(np.mean(model.policy_.alpha_))
+        else:
+            alpha = model.alpha_
+        row.update(alpha=alpha, fit_seconds=seconds)
+        if method != "direct":
+            nullspace = step1.nullspace_
+            for g, e, it, ok in zip(
+                nullspace.groups_,
+                nullspace.training_error_,
+                nullspace.n_iter_,
+                nullspace.converged_,
+                strict=True,
+            ):
+                row.update(
+                    {
+                        f"train_E1_{g}": float(e),
+                        f"n_iter_{g}": int(it),
+                        f"converged_{g}": bool(ok),
+                    }
+                )
         rows.append(row)
-        models[variant] = learner
-        # Same step 1, step 2's relative ridge chosen by holding out each task
-        # space (the library's default step 2).
-        start = time.perf_counter()
-        V = step1.predict(X, groups)
-        policy = ConstraintConsistentPolicyCV(
-            RBFFeatures(n_rbf), random_state=seed
-        ).fit(X, V, groups)
-        alpha = policy.alpha_
-        seconds_cv = seconds + time.perf_counter() - start
-        pi_pred = policy.predict(Xt)
-        row = dict(
-            row,
-            method=f"{variant}_cv",
-            alpha=alpha,
-            fit_seconds=seconds_cv,
-            nUPE=unconstrained_policy_error(pi_t, pi_pred),
-            nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
-        )
-        _unseen_metrics(row, policy, unseen)
-        rows.append(row)
-        models[f"{variant}_cv"] = policy
     if return_models:
         return rows, models
     return rows
+
+
+def _held_out_trajectory_scores(data, seed, n_rbf, variants):
+    """nUPE and nCPE of every method fitted without 10 % of the trajectories."""
+    split = GroupShuffleSplit(n_splits=1, test_size=0.1, random_state=seed)
+    train, test = next(split.split(data.X, groups=data.trajectory))
+    fitted = _fit_methods(
+        data.X[train], data.U[train], data.groups[train], seed, n_rbf, variants
+    )
+    pi_t, N_t = data.pi[test], data.N[test]
+    scores = {}
+    for method, (model, _) in fitted.items():
+        pred = model.predict(data.X[test])
+        scores[method] = dict(
+            nUPE_traj=unconstrained_policy_error(pi_t, pred),
+            nCPE_traj=constrained_policy_error(pi_t, pred, N_t),
+        )
+    return scores
 
 
 def run_tables(
@@ -788,6 +827,28 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         )
     lines += [
         "",
+        "## Table IV on held-out trajectories (not in the paper)",
+        "",
+        f"Mean ± s.d. over {n_trials} trials: every method fitted again without "
+        "10 % of the trajectories (`GroupShuffleSplit` over trajectories, seeded "
+        "by the trial) and scored on them; the paper's split (Table IV) tests "
+        "on points of the training trajectories. Its median is repeated for "
+        "comparison.",
+        "",
+        "| Method | nUPE | nUPE median | Table IV's median "
+        "| nCPE | nCPE median | Table IV's median |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method in methods:
+        up, cp = _values(rows, method, "nUPE_traj"), _values(rows, method, "nCPE_traj")
+        up4, cp4 = _values(rows, method, "nUPE"), _values(rows, method, "nCPE")
+        lines.append(
+            f"| {METHOD_NAMES[method]} | {mean_sd(up)} | {np.median(up):.2e} "
+            f"| {np.median(up4):.2e} | {mean_sd(cp)} | {np.median(cp):.2e} "
+            f"| {np.median(cp4):.2e} |"
+        )
+    lines += [
+        "",
         "## Table V: nCPE under unseen task constraints",
         "",
         f"Mean ± s.d. over {n_trials} trials; all points of a fresh "
@@ -851,7 +912,9 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         )
     learner = make_learner(0, n_rbf, n_rbf)
     step1, policy = learner.nullspace, learner.policy
-    alphas = [r["alpha"] for r in rows if r["method"] != "direct"]
+    # the GCV rows' ridges are absolute, the CV rows' relative: not one median
+    gcv_alphas = [r["alpha"] for r in rows if r["method"] in ("novel", "novel_36")]
+    cv_alphas = [r["alpha"] for r in rows if str(r["method"]).endswith("_cv")]
     lines += [
         "",
         "## Notes",
@@ -869,7 +932,9 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         "parameters at their defaults (step 1: init "
         f"{step1.init!r}, {step1.n_restarts} perturbed restarts, max_iter "
         f"{step1.max_iter}, lowest training E1 kept; step 2: ridge alpha "
-        f"{policy.alpha!r}, chosen values: median {np.median(alphas):.2g}). k-means "
+        f"{policy.alpha!r}, chosen values: median {np.median(gcv_alphas):.2g}; "
+        "the CV rows' relative ridge (`ConstraintConsistentPolicyCV.alpha_`): "
+        f"median {np.median(cv_alphas):.2g}). k-means "
         "centres on the training states (per task space in step 1), widths = mean "
         "distance between centres.",
         "- Novel (36 RBFs per task space): the same with `RBFFeatures(36)` in step 1 "

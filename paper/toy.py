@@ -39,7 +39,7 @@ import warnings
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Ridge
-from sklearn.model_selection import GroupKFold, train_test_split
+from sklearn.model_selection import GroupKFold, GroupShuffleSplit, train_test_split
 from sklearn.pipeline import make_pipeline
 
 from paper._common import (
@@ -188,7 +188,42 @@ def _group_metrics(row, truth_ns, U, pred_ns, groups):
     row["E1"] = projection_error(U, pred_ns)
 
 
-def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True):
+def _fit_methods(X, U, groups, trajectory, seed, cv_alpha):
+    """Fit Direct, the two-step learner and (``cv_alpha``) its CV twin.
+
+    Returns
+    -------
+    fitted : dict
+        method -> (fitted model, fit seconds); the CV row's seconds include
+        the learner's step 1, whose fit it reuses.
+    """
+    start = time.perf_counter()
+    direct = make_direct().fit(X, U)
+    fitted = {"direct": (direct, time.perf_counter() - start)}
+    with warnings.catch_warnings():
+        # Recorded in the "converged" column instead.
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        start = time.perf_counter()
+        learner = make_learner(seed).fit(X, U, groups)
+        seconds = time.perf_counter() - start
+    fitted["novel"] = (learner, seconds)
+    if cv_alpha:
+        start = time.perf_counter()
+        V = learner.nullspace_.predict(X, groups)
+        policy_cv = make_cv_policy().fit(X, V, groups=trajectory)
+        fitted["novel_cv"] = (policy_cv, seconds + time.perf_counter() - start)
+    return fitted
+
+
+def evaluate_trial(
+    policy,
+    seed,
+    *,
+    n_trajectories=40,
+    noise=0.0,
+    cv_alpha=True,
+    held_out_trajectories=True,
+):
     """One trial: draw a data set, split, fit both methods, score the test points.
 
     Parameters
@@ -196,13 +231,19 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
     policy : {"linear", "sinusoidal", "limit_cycle"}
         Nullspace policy of :func:`make_toy`.
     seed : int
-        Seeds the data, the split and the learner.
+        Seeds the data, the splits and the learner.
     n_trajectories : int, default=40
         Trajectories per group.
     noise : float, default=0.0
         Noise on ``x`` and ``u``, a fraction of each column's s.d.
     cv_alpha : bool, default=True
         Also evaluate the "step-2 ridge by CV" variant.
+    held_out_trajectories : bool, default=True
+        Also fit every method without 10 % of the trajectories
+        (``GroupShuffleSplit``) and score it on them (``nUPE_traj``,
+        ``nCPE_traj``): the policy on motions it has not seen, as a user
+        meets it. The paper's split tests on points of the training
+        trajectories.
 
     Returns
     -------
@@ -210,9 +251,10 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
         One row per method (``"direct"``, ``"novel"``, ``"novel_cv"``) with
         the angle between the two constraint directions,
         per-group ``E_ns_g*`` and ``E1_g*``, pooled ``E_ns`` and ``E1``,
-        ``nUPE``, ``nCPE``, the step-2 ``alpha``, ``fit_seconds``, and for the
-        two-step rows the training E1 of each group (``train_E1_g*``) and
-        whether every step-1 fit converged.
+        ``nUPE``, ``nCPE`` (and ``nUPE_traj``, ``nCPE_traj``), the step-2
+        ``alpha`` (absolute for GCV, relative for the CV row),
+        ``fit_seconds``, and for the two-step rows the training E1 of each
+        group (``train_E1_g*``) and whether every step-1 fit converged.
     """
     data = make_toy(
         policy=policy, n_trajectories=n_trajectories, noise=noise, random_state=seed
@@ -244,60 +286,49 @@ def evaluate_trial(policy, seed, *, n_trajectories=40, noise=0.0, cv_alpha=True)
         "noise": noise,
         "constraint_angle_deg": angle,
     }
-
-    rows = []
-    start = time.perf_counter()
-    direct = make_direct().fit(X, U)
-    seconds = time.perf_counter() - start
-    pred = direct.predict(Xt)
-    row = dict(base, method="direct")
-    _group_metrics(row, ns_t, Ut, pred, gt)
-    row.update(
-        nUPE=unconstrained_policy_error(pi_t, pred),
-        nCPE=constrained_policy_error(pi_t, pred, N_t),
-        alpha=1e-8,
-        fit_seconds=seconds,
-    )
-    rows.append(row)
-
-    with warnings.catch_warnings():
-        # Recorded in the "converged" column instead.
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        start = time.perf_counter()
-        learner = make_learner(seed).fit(X, U, groups)
-        seconds = time.perf_counter() - start
-    step1 = learner.nullspace_
-    ns_pred = learner.predict_nullspace(Xt, gt)
-    extra = {
-        f"train_E1_g{g}": e
-        for g, e in zip(step1.groups_, step1.training_error_, strict=True)
-    }
-    extra["converged"] = bool(step1.converged_.all())
-    pi_pred = learner.predict(Xt)
-    row = dict(base, method="novel")
-    _group_metrics(row, ns_t, Ut, ns_pred, gt)
-    row.update(
-        nUPE=unconstrained_policy_error(pi_t, pi_pred),
-        nCPE=constrained_policy_error(pi_t, pi_pred, N_t),
-        alpha=learner.policy_.alpha_,
-        fit_seconds=seconds,
-        **extra,
-    )
-    rows.append(row)
-
-    if cv_alpha:
-        start = time.perf_counter()
-        V = step1.predict(X, groups)
-        policy_cv = make_cv_policy().fit(X, V, groups=data.trajectory[train])
-        alpha = policy_cv.alpha_
-        pi_cv = policy_cv.predict(Xt)
-        row = dict(rows[-1], method="novel_cv")
-        row.update(
-            nUPE=unconstrained_policy_error(pi_t, pi_cv),
-            nCPE=constrained_policy_error(pi_t, pi_cv, N_t),
-            alpha=alpha,
-            fit_seconds=seconds + time.perf_counter() - start,
+    fitted = _fit_methods(X, U, groups, data.trajectory[train], seed, cv_alpha)
+    by_trajectory = {}
+    if held_out_trajectories:
+        split = GroupShuffleSplit(n_splits=1, test_size=0.1, random_state=seed)
+        tr, te = next(split.split(data.X, groups=data.trajectory))
+        refits = _fit_methods(
+            data.X[tr], data.U[tr], data.groups[tr], data.trajectory[tr], seed, cv_alpha
         )
+        for method, (model, _) in refits.items():
+            pred = model.predict(clean.X[te])
+            by_trajectory[method] = dict(
+                nUPE_traj=unconstrained_policy_error(clean.pi[te], pred),
+                nCPE_traj=constrained_policy_error(clean.pi[te], pred, clean.N[te]),
+            )
+
+    learner = fitted["novel"][0]
+    step1 = learner.nullspace_
+    rows = []
+    for method, (model, seconds) in fitted.items():
+        pred = model.predict(Xt)
+        row = dict(base, method=method)
+        # Direct's prediction of u is scored as the nullspace component (as
+        # in the paper); the CV row shares the learner's step 1.
+        ns_pred = pred if method == "direct" else learner.predict_nullspace(Xt, gt)
+        _group_metrics(row, ns_t, Ut, ns_pred, gt)
+        row.update(
+            nUPE=unconstrained_policy_error(pi_t, pred),
+            nCPE=constrained_policy_error(pi_t, pred, N_t),
+            alpha=1e-8 if method == "direct" else None,
+            fit_seconds=seconds,
+            **by_trajectory.get(method, {}),
+        )
+        if method != "direct":
+            row["alpha"] = (
+                model.policy_.alpha_ if method == "novel" else model.alpha_
+            )
+            row.update(
+                {
+                    f"train_E1_g{g}": e
+                    for g, e in zip(step1.groups_, step1.training_error_, strict=True)
+                },
+                converged=bool(step1.converged_.all()),
+            )
         rows.append(row)
     return rows
 
@@ -385,6 +416,7 @@ def run_fig4(
                     "seed": s,
                     "noise": float(noise),
                     "cv_alpha": False,
+                    "held_out_trajectories": False,
                 }
             )
             tags.append({"sweep": "noise", "value": float(noise), "trial": i})
@@ -396,6 +428,7 @@ def run_fig4(
                     "seed": s,
                     "n_trajectories": int(count),
                     "cv_alpha": False,
+                    "held_out_trajectories": False,
                 }
             )
             tags.append({"sweep": "trajectories", "value": int(count), "trial": i})
@@ -560,6 +593,35 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
                 f"{mean_sd(cp)} "
                 f"| {np.median(cp):.2e} | {paper_cell(paper.get('nCPE'))} |"
             )
+    if all("nUPE_traj" in r for r in rows):
+        lines += [
+            "",
+            "## Table II on held-out trajectories (not in the paper)",
+            "",
+            f"Mean ± s.d. over {n_trials} trials: every method fitted again "
+            "without 10 % of the trajectories (`GroupShuffleSplit` over "
+            "trajectories, seeded by the trial) and scored on them; the paper's "
+            "split (Table II) tests on points of the training trajectories. Its "
+            "median is repeated for comparison.",
+            "",
+            "| Policy | Method | nUPE | nUPE median | Table II's median "
+            "| nCPE | nCPE median | Table II's median |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for policy in policies:
+            for method in methods:
+                sel = [
+                    r for r in rows if r["policy"] == policy and r["method"] == method
+                ]
+                up = [r["nUPE_traj"] for r in sel]
+                cp = [r["nCPE_traj"] for r in sel]
+                lines.append(
+                    f"| {POLICY_NAMES[policy]} | {METHOD_NAMES[method]} "
+                    f"| {mean_sd(up)} | {np.median(up):.2e} "
+                    f"| {np.median([r['nUPE'] for r in sel]):.2e} | {mean_sd(cp)} "
+                    f"| {np.median(cp):.2e} "
+                    f"| {np.median([r['nCPE'] for r in sel]):.2e} |"
+                )
     lines += ["", "## Cells where ours is worse than the paper (mean or s.d.)", ""]
     lines += [f"- {c}" for c in _worse_cells(rows, policies)] or ["- none"]
     lines += ["", "## Step-2 ridge chosen by CV (Novel, step-2 ridge by CV)", ""]

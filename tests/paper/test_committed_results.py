@@ -54,7 +54,8 @@ def test_toy_trial_matches_the_committed_row(policy):
     seed = _first_seed(committed, policy=policy)
     with threadpool_limits(1):
         rows = toy.evaluate_trial(policy, seed)
-    _compare(rows, committed, ["policy", "seed"], ["E_ns", "E1", "nUPE", "nCPE"])
+    metrics = ["E_ns", "E1", "nUPE", "nCPE", "nUPE_traj", "nCPE_traj"]
+    _compare(rows, committed, ["policy", "seed"], metrics)
 
 
 def test_planar_trial_matches_the_committed_row():
@@ -62,7 +63,8 @@ def test_planar_trial_matches_the_committed_row():
     seed = _first_seed(committed)
     with threadpool_limits(1):
         rows = planar.evaluate_trial(seed)
-    metrics = [f"E_ns_{s}" for s in planar.SEEN_TASK_SPACES] + ["nUPE", "nCPE"]
+    metrics = [f"E_ns_{s}" for s in planar.SEEN_TASK_SPACES]
+    metrics += ["nUPE", "nCPE", "nUPE_traj", "nCPE_traj"]
     _compare(rows, committed, ["seed"], metrics)
 
 

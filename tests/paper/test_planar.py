@@ -48,13 +48,14 @@ def test_planar_trials_are_finite_and_novel_beats_direct(planar_run):
     metrics = (
         [f"E_ns_{s}" for s in planar.SEEN_TASK_SPACES]
         + [f"E1_{s}" for s in planar.SEEN_TASK_SPACES]
-        + ["nUPE", "nCPE"]
+        + ["nUPE", "nCPE", "nUPE_traj", "nCPE_traj"]
         + [f"nCPE_{s}" for s in planar.UNSEEN_TASK_SPACES]
     )
     values = df[metrics].to_numpy(dtype=float)
     assert np.isfinite(values).all() and (values >= 0).all()
     direct, novel = df[df.method == "direct"], df[df.method == "novel_36"]
-    for col in ["nCPE", "nUPE"] + [f"nCPE_{s}" for s in planar.UNSEEN_TASK_SPACES]:
+    seen = ["nCPE", "nUPE", "nCPE_traj", "nUPE_traj"]
+    for col in seen + [f"nCPE_{s}" for s in planar.UNSEEN_TASK_SPACES]:
         assert novel[col].mean() < direct[col].mean(), col
     assert df.seed.nunique() == 2
 
@@ -62,7 +63,13 @@ def test_planar_trials_are_finite_and_novel_beats_direct(planar_run):
 def test_planar_tables_show_paper_values(planar_run):
     out, _ = planar_run
     text = (out / "planar_tables.md").read_text()
-    for table in ("Table III", "Table IV", "Table V", "Fig. 5"):
+    for table in (
+        "Table III",
+        "Table IV",
+        "held-out trajectories",
+        "Table V",
+        "Fig. 5",
+    ):
         assert table in text
     # Paper's Table III (xy, Novel, E_ns), IV (Novel nUPE), V (theta, Direct).
     assert "3.70e-04 ± 1.36e-03" in text

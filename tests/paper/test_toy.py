@@ -44,12 +44,13 @@ def test_toy_trials_are_finite_and_novel_beats_direct(toy_run):
     assert len(df) == 3 * 2 * 3
     assert set(df.method) == {"direct", "novel", "novel_cv"}
     metrics = ["E_ns_g0", "E_ns_g1", "E1_g0", "E1_g1", "nUPE", "nCPE"]
+    metrics += ["nUPE_traj", "nCPE_traj"]
     assert np.isfinite(df[metrics].to_numpy()).all()
     assert (df[metrics].to_numpy() >= 0).all()
     for _, sel in df.groupby("policy"):
         direct = sel[sel.method == "direct"]
         novel = sel[sel.method == "novel"]
-        for col in ("E_ns_g0", "E_ns_g1", "nCPE"):
+        for col in ("E_ns_g0", "E_ns_g1", "nCPE", "nCPE_traj"):
             assert novel[col].mean() < direct[col].mean()
     # Same seeds for every policy (paired data sets), two distinct trials.
     assert df.groupby("policy").seed.nunique().eq(2).all()
@@ -59,6 +60,7 @@ def test_toy_tables_show_paper_values(toy_run):
     out, _ = toy_run
     text = (out / "toy_tables.md").read_text()
     assert "Table I" in text and "Table II" in text
+    assert "Table II on held-out trajectories" in text
     # Paper's Table I, linear novel E_ns, and Table II, limit cycle novel nUPE.
     assert "4.20e-04 ± 1.88e-03" in text
     assert "1.41e-01 ± 2.36e-01" in text
