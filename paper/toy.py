@@ -319,9 +319,7 @@ def evaluate_trial(
             **by_trajectory.get(method, {}),
         )
         if method != "direct":
-            row["alpha"] = (
-                model.policy_.alpha_ if method == "novel" else model.alpha_
-            )
+            row["alpha"] = model.policy_.alpha_ if method == "novel" else model.alpha_
             row.update(
                 {
                     f"train_E1_g{g}": e

@@ -135,7 +135,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         the fit is a continuation from the direct fit, ``mu = 1, 10^-0.5,
         ...`` down to ``anchor``, and ``init``, ``n_restarts`` and
         ``smoothing`` are unused.
-    smoothing : float, default=1e-3
+    smoothing : float, default=1e-4
         Weight of a curvature penalty that refines the kept fit of the
         parametric model. The penalty is the summed squared second
         derivatives of ``v`` at the training states, normalised so that a
@@ -238,7 +238,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         n_restarts=4,
         alpha=0.0,
         anchor=0.0,
-        smoothing=1e-3,
+        smoothing=1e-4,
         max_iter=300,
         tol=1e-10,
         n_jobs=None,

@@ -110,22 +110,29 @@ def test_curvature_gram_is_the_summed_squared_hessian():
     )
 
 
-def test_default_smoothing_beats_none_on_planar_task_space():
+def test_smoothing_beats_none_on_planar_task_space():
     # One planar task space (xy, seed 3001 of the robustness benchmark): E1
     # leaves v nearly free where a single trajectory passes, and the
     # unpenalised fit spends that freedom on the basis' misfit (E_ns 8.8e-4);
-    # the default curvature refinement brings it to 1.5e-4.
+    # the curvature refinement brings it to 7.0e-4 at the default weight and
+    # to 1.3e-4 at 1e-3 (this protocol's best; the default is chosen on the
+    # randomised bench, docs/settings.md).
     from sklearn_nullspace import RBFFeatures
     from sklearn_nullspace.datasets import make_planar_arm
 
     data = make_planar_arm(task_spaces=("xy",), random_state=3001)
     errors = {}
-    for name, params in (("none", {"smoothing": 0.0}), ("default", {})):
+    for name, params in (
+        ("none", {"smoothing": 0.0}),
+        ("default", {}),
+        ("strong", {"smoothing": 1e-3}),
+    ):
         est = NullspaceComponentRegressor(
             RBFFeatures(36, random_state=3001), random_state=3001, **params
         ).fit(data.X, data.U)
         errors[name] = nullspace_error(data.ns, est.predict(data.X))
-    assert errors["default"] < 0.5 * errors["none"]
+    assert errors["default"] < 0.9 * errors["none"]
+    assert errors["strong"] < 0.2 * errors["none"]
 
 
 @pytest.mark.parametrize("seed, group", [(2010, 0), (2018, 1)])
