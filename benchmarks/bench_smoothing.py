@@ -33,6 +33,7 @@ import warnings
 from pathlib import Path
 
 import joblib
+import numpy as np
 import pandas as pd
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.frozen import FrozenEstimator
@@ -115,6 +116,23 @@ def write_markdown(frame, path, *, stamp, argv, wall):
             + f" | {int(sub.near_best.sum())} / {len(sub)}"
             + f" | {sub.step1_seconds.median():.2g} |"
         )
+    # One number per weight: how far from each instance's best weight it is.
+    frame = frame.assign(log_ratio=np.log10(frame.nUPE_heldout / best))
+    table = frame.pivot_table(
+        index="smoothing", columns="family", values="log_ratio", aggfunc="mean"
+    )
+    families = [f for f in gen.FAMILIES if f in table.columns]
+    lines += [
+        "",
+        "Mean over instances of log10(held-out nUPE / the instance's best "
+        "weight's), and its mean over the families:",
+        "",
+        "| smoothing | " + " | ".join(families) + " | all |",
+        "|---|" + "---|" * (len(families) + 1),
+    ]
+    for smoothing, row in table[families].iterrows():
+        cells = [f"{row[f]:.2f}" for f in families] + [f"{row.mean():.2f}"]
+        lines.append(f"| {smoothing:g} | " + " | ".join(cells) + " |")
     lines.append("")
     text = "\n".join(lines)
     path.write_text(text)

@@ -140,12 +140,13 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         parametric model. The penalty is the summed squared second
         derivatives of ``v`` at the training states, normalised so that a
         ``v`` of average roughness costs ``smoothing`` times its own squared
-        norm summed over the samples: dimensionless, so the fit does not
-        depend on the units of ``X`` or ``y`` or on the number of samples.
+        norm summed over the samples: dimensionless, so one value means the
+        same whatever the units of ``X`` and ``y`` and the number of samples.
         E1 hardly constrains ``v`` where a single trajectory passes, and the
         penalty chooses the smoothest ``v`` there. 0 turns it off; larger
-        values bias well-determined fits. No effect with
-        ``model="local_linear"``.
+        values bias well-determined fits, and where the nullspace has two or
+        more dimensions they let ``v`` shrink into a subspace of it (see
+        ``anchor``). No effect with ``model="local_linear"``.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10

@@ -326,3 +326,20 @@ def test_bench_default_cases_smoke(tmp_path):
     assert "| 2-link" in text and "fresh" in text
     csv = tmp_path / "default_cases.csv"
     _assert_stamped(before, bench, (tmp_path / "default_cases.md").read_text(), [csv])
+
+
+def test_bench_smoothing_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_smoothing.py")
+    before = bench.source_stamp()
+    frame, text = bench.main(
+        ["--families", "planar2", "--n-instances", "1", "--n-trajectories", "8"]
+        + ["--smoothing", "0", "1e-3", "--out-dir", str(tmp_path)]
+    )
+    assert list(frame.smoothing) == [0.0, 1e-3]
+    metrics = ["E_ns_train", "E_ns_heldout", "nUPE_heldout", "nUPE_fresh"]
+    assert np.isfinite(frame[metrics]).all().all()
+    # the weight reaches the fit: the two step-1 fits differ
+    assert frame.E_ns_train.iloc[0] != frame.E_ns_train.iloc[1]
+    assert "| planar2 | 0.001 |" in text and "log10" in text
+    csv = tmp_path / "smoothing.csv"
+    _assert_stamped(before, bench, (tmp_path / "smoothing.md").read_text(), [csv])
