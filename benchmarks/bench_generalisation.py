@@ -448,6 +448,23 @@ def draw_instance(family, instance, noise, seed, sizes):
     )
 
 
+def instance_sizes(n_trajectories=None, n_steps=None):
+    """:data:`SIZES`, with every family's counts replaced where given."""
+    return {
+        family: (n_trajectories or n_traj, n_steps or steps)
+        for family, (n_traj, steps) in SIZES.items()
+    }
+
+
+def quietly(func, *args):
+    """``func(*args)`` on one BLAS thread, without step 1's iteration-cap and
+    the fallbacks' warnings: the results record both."""
+    with threadpool_limits(1), warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        warnings.simplefilter("ignore", UserWarning)
+        return func(*args)
+
+
 def run_instance(family, instance, noise, seed, sizes):
     """Fit and score every method on one instance at one noise level.
 
@@ -797,21 +814,13 @@ def main(argv=None):
     )
     args = parser.parse_args(argv)
     argv = list(sys.argv[1:] if argv is None else argv)
-    sizes = {
-        family: (args.n_trajectories or n_traj, args.n_steps or n_steps)
-        for family, (n_traj, n_steps) in SIZES.items()
-    }
+    sizes = instance_sizes(args.n_trajectories, args.n_steps)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     stamp = source_stamp()
     start = time.perf_counter()
 
     def one(family, instance, noise):
-        with threadpool_limits(1), warnings.catch_warnings():
-            # step 1's iteration cap and the constraint's fallbacks are
-            # recorded in the results, not printed
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            warnings.simplefilter("ignore", UserWarning)
-            return run_instance(family, instance, noise, args.seed, sizes)
+        return quietly(run_instance, family, instance, noise, args.seed, sizes)
 
     # the slowest families first, so that the workers finish together
     tasks = [

@@ -37,7 +37,6 @@ import argparse
 import itertools
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import joblib
@@ -46,9 +45,7 @@ import pandas as pd
 import sklearn
 from scipy.stats import spearmanr
 from sklearn.base import clone
-from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GridSearchCV, GroupKFold
-from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import (
     ConstraintConsistentPolicyCV,
@@ -220,17 +217,12 @@ def main(argv=None):
     )
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else argv
-    sizes = dict(gen.SIZES)
-    if args.n_trajectories is not None:
-        sizes = {f: (args.n_trajectories, s) for f, (_, s) in sizes.items()}
+    sizes = gen.instance_sizes(args.n_trajectories)
     stamp = source_stamp()
     start = time.perf_counter()
 
     def task(family, instance):
-        with threadpool_limits(1), warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            warnings.simplefilter("ignore", UserWarning)
-            return run_instance(family, instance, args.seed, sizes)
+        return gen.quietly(run_instance, family, instance, args.seed, sizes)
 
     results = joblib.Parallel(n_jobs=args.n_jobs)(
         joblib.delayed(task)(family, i)

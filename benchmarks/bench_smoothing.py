@@ -29,15 +29,12 @@ with the commit.
 import argparse
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import joblib
 import numpy as np
 import pandas as pd
-from sklearn.exceptions import ConvergenceWarning
 from sklearn.frozen import FrozenEstimator
-from threadpoolctl import threadpool_limits
 
 from sklearn_nullspace import NullspaceComponentRegressor, TwoStepNullspaceLearner
 from sklearn_nullspace.metrics import nullspace_error, unconstrained_policy_error
@@ -154,17 +151,14 @@ def main(argv=None):
     )
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else argv
-    sizes = dict(gen.SIZES)
-    if args.n_trajectories is not None:
-        sizes = {f: (args.n_trajectories, s) for f, (_, s) in sizes.items()}
+    sizes = gen.instance_sizes(args.n_trajectories)
     stamp = source_stamp()
     start = time.perf_counter()
 
     def task(family, instance):
-        with threadpool_limits(1), warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            warnings.simplefilter("ignore", UserWarning)
-            return run_instance(family, instance, args.smoothing, args.seed, sizes)
+        return gen.quietly(
+            run_instance, family, instance, args.smoothing, args.seed, sizes
+        )
 
     # the slowest family first, so that the workers finish together
     families = sorted(args.families, key=gen.FAMILIES.index, reverse=True)
