@@ -80,7 +80,31 @@ def run_instance(family, instance, smoothings, seed, sizes):
     return rows
 
 
-def write_markdown(frame, path, *, stamp, argv, wall):
+#: The weight before it was dimensionless: this times the task space's
+#: summed squared actions (commit 746d293 and earlier).
+UNIT_DEPENDENT = 3e-7
+
+
+def unit_dependent_weights(families, n_instances, seed, sizes):
+    """The old default's effective weight on each task space of the instances.
+
+    Before the weight was dimensionless, the penalty was ``3e-7`` times the
+    task space's summed squared actions times the normalised curvature, so
+    its dimensionless equivalent was ``3e-7 * sum ||u||^2``: the data alone
+    give it, no fit is needed.
+    """
+    rows = []
+    for family in families:
+        for instance in range(n_instances):
+            drawn = gen.draw_instance(family, instance, 0.0, seed, sizes)
+            U, g = drawn.data.U[drawn.train], drawn.data.groups[drawn.train]
+            for label in np.unique(g):
+                weight = UNIT_DEPENDENT * float(np.sum(U[g == label] ** 2))
+                rows.append(dict(family=family, instance=instance, weight=weight))
+    return pd.DataFrame(rows)
+
+
+def write_markdown(frame, path, *, stamp, argv, wall, old_weights=None):
     lines = [
         "# Step 1's smoothing weight on the bench's plant families",
         "",
@@ -130,6 +154,21 @@ def write_markdown(frame, path, *, stamp, argv, wall):
     for smoothing, row in table[families].iterrows():
         cells = [f"{row[f]:.2f}" for f in families] + [f"{row.mean():.2f}"]
         lines.append(f"| {smoothing:g} | " + " | ".join(cells) + " |")
+    if old_weights is not None:
+        lines += [
+            "",
+            "The old default (3e-7 times the task space's summed squared "
+            "actions, before the weight was dimensionless) as a dimensionless "
+            "weight on these task spaces: median (min - max).",
+            "",
+            "| family | old weight |",
+            "|---|---|",
+        ]
+        for family, sub in old_weights.groupby("family", sort=False):
+            w = sub.weight
+            lines.append(
+                f"| {family} | {w.median():.2g} ({w.min():.2g} - {w.max():.2g}) |"
+            )
     lines.append("")
     text = "\n".join(lines)
     path.write_text(text)
@@ -176,12 +215,15 @@ def main(argv=None):
     frame["family"] = frame.family.astype(str)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     frame.to_csv(args.out_dir / "smoothing.csv", index=False)
+    wall = time.perf_counter() - start
+    old_weights = unit_dependent_weights(families, args.n_instances, args.seed, sizes)
     text = write_markdown(
         frame,
         args.out_dir / "smoothing.md",
         stamp=stamp,
         argv=argv,
-        wall=time.perf_counter() - start,
+        wall=wall,
+        old_weights=old_weights,
     )
     print(text)
     return frame, text

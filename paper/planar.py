@@ -20,7 +20,9 @@ and score the held-out points:
 
 - Table III, per task space: E_ns (step-1 prediction vs the true nullspace
   component; for Direct its prediction of ``u``, as in the paper) and E1;
-- Table IV: nUPE and nCPE of the learnt policy;
+- Table IV: nUPE and nCPE of the learnt policy, and (not in the paper) on
+  10 % of the trajectories held out whole, every method refitted without
+  them;
 - Table V: nCPE under task spaces absent from the training data (``x``,
   ``y``, ``theta``): for each, a fresh data set
   ``make_planar_arm(task_spaces=(space,), random_state=seed)`` with the same

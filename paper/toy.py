@@ -13,7 +13,10 @@ evaluated on the held-out points:
   Direct its prediction of ``u``, as in the paper) and E1 (the projection
   error of ``u`` onto the prediction);
 - per trial: nUPE and nCPE of the learnt policy against the true policy and
-  the true projections.
+  the true projections;
+- not in the paper: the same methods refitted without 10 % of the
+  trajectories, held out whole, and their nUPE and nCPE there (the policy
+  as a user meets it, on motions it has not seen).
 
 A third row, "Novel, step-2 ridge by CV", refits step 2 with its relative
 ridge chosen by trajectory-wise cross-validation of the ground-truth-free

@@ -340,6 +340,6 @@ def test_bench_smoothing_smoke(tmp_path):
     assert np.isfinite(frame[metrics]).all().all()
     # the weight reaches the fit: the two step-1 fits differ
     assert frame.E_ns_train.iloc[0] != frame.E_ns_train.iloc[1]
-    assert "| planar2 | 0.001 |" in text and "log10" in text
+    assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text
     csv = tmp_path / "smoothing.csv"
     _assert_stamped(before, bench, (tmp_path / "smoothing.md").read_text(), [csv])
