@@ -28,6 +28,10 @@ SCREEN_ITER = 15
 # restart must bring to be kept.
 _ESCAPE_ROUNDS = 3
 _ESCAPE_GAIN = 1e-2
+# A refinement that loses more than this share of the component's energy at
+# the training samples is undone: it shrinks v inside a nullspace of two or
+# more dimensions, where E1 does not resist, rather than smoothing it.
+_REFINE_MAX_SHRINK = 0.1
 
 
 def search(problems, starts, escapes, *, max_iter, tol, n_jobs=None, verbose=0):
@@ -191,7 +195,11 @@ def refine(problems, results, parallel, *, max_iter, tol):
     A refinement, not a search: run on every start, the penalty changed
     which basin the start search ended in (toy sinusoidal problems: E1 50x
     higher on one group of 40); from the kept fit it only settles the
-    directions E1 leaves free.
+    directions E1 leaves free. Where the nullspace has one dimension, E1
+    pins ``v`` at the training samples and the refinement keeps its energy;
+    where it has more, shrinking ``v`` inside it costs E1 nothing, and a
+    refinement that loses more than ``_REFINE_MAX_SHRINK`` of the energy
+    (``||C||^2 = sum_n w_n ||v_n||^2``) is undone.
     """
     todo = [
         i for i, problem in enumerate(problems) if problem.refine_penalty is not None
@@ -204,6 +212,9 @@ def refine(problems, results, parallel, *, max_iter, tol):
     )
     results = list(results)
     for i, res in zip(todo, refined, strict=True):
+        kept = float(np.sum(results[i].coef ** 2))
+        if np.sum(res.coef**2) < (1.0 - _REFINE_MAX_SHRINK) * kept:
+            continue
         res.n_iter += results[i].n_iter
         res.converged = res.converged and results[i].converged
         results[i] = res

@@ -229,3 +229,29 @@ def test_warns_about_a_group_under_a_new_constraint_at_every_sample():
         est.fit(X, U, groups)
     fixed, mixed = est.relative_error_
     assert fixed < 1e-6 < 0.25 < mixed
+
+
+def test_refinement_that_shrinks_a_multidimensional_component_is_undone(monkeypatch):
+    # A 2-D nullspace (one constant row in 3-D): E1 lets v shrink inside it
+    # at no cost, and a strong curvature penalty does so (11 % of the energy
+    # lost here without the guard); the refinement is then undone, leaving
+    # the unpenalised fit.
+    from sklearn_nullspace import RBFFeatures, _search
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, size=(600, 3))
+    a = np.array([1.0, 0.0, 0.0])
+    pi = -np.column_stack([np.sin(2 * X[:, 0]), X[:, 1] ** 2, np.cos(X[:, 2])])
+    ns = pi @ (np.eye(3) - np.outer(a, a))
+    U = ns + np.outer(rng.uniform(-1, 1, 600), a)
+
+    def energy(smoothing):
+        est = NullspaceComponentRegressor(
+            RBFFeatures(9, random_state=0), smoothing=smoothing, random_state=0
+        ).fit(X, U)
+        return float(np.sum(est.predict(X) ** 2))
+
+    unpenalised = energy(0.0)
+    assert energy(100.0) == unpenalised
+    monkeypatch.setattr(_search, "_REFINE_MAX_SHRINK", 1.0)  # never undone
+    assert energy(100.0) < 0.9 * unpenalised
