@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from paper._common import commit_stamp
+
 REPO = Path(__file__).resolve().parents[1]
 # Mean shifts below this fraction of the old mean are round-off, not change.
 RELATIVE = 1e-3
@@ -115,6 +117,8 @@ def report(old_source, new_source):
     """Markdown of every moved cell of both experiments."""
     lines = [
         "# Table cells moved between two runs",
+        "",
+        f"Commit: `{commit_stamp()}`.",
         "",
         f"Old: `{old_source}`; new: `{new_source}` "
         "(`python -m paper.cells_moved`). Mean over the paired trials; diff = "
