@@ -152,7 +152,9 @@ def test_result_files_are_written_atomically_with_their_commit(tmp_path):
         f"Commit: `{commit_stamp()}`.",
     ]
     csv = write_csv(str(tmp_path / "t.csv"), [{"a": 1.5}])
-    assert pd.read_csv(csv).to_dict("records") == [{"a": 1.5, "commit": commit_stamp()}]
+    # As text: a hash such as 9365547e5254 would parse as a float (inf).
+    rows = pd.read_csv(csv, dtype={"commit": str}).to_dict("records")
+    assert rows == [{"a": 1.5, "commit": commit_stamp()}]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.md"]
 
 
