@@ -80,6 +80,11 @@ __all__ = ["ConstraintConsistentPolicy", "ConstraintConsistentPolicyCV"]
 # Rows with ||v|| below this fraction of the RMS norm carry no direction.
 _ZERO_NORM = 1e-10
 _MIN_WEIGHT = 1e-6
+# Direction spread (direction_spread) above which a task space's constraint
+# counts as turning with the state: about 2 degrees RMS off the dominant
+# direction, above what step 1's errors give a constant constraint on
+# noise-free data.
+_TURNING_SPREAD = 1e-3
 
 
 def consistent_least_squares(
@@ -360,6 +365,35 @@ def _rows_of_samples(features, owner):
         return features(first, last)[owner[start:stop] - first]
 
     return rows
+
+
+def direction_spread(V):
+    """Share of the directions' energy off their dominant direction.
+
+    ``1 - lambda_max`` of the mean outer product of the unit directions
+    ``v / ||v||`` (a trace-one matrix): 0 when every sample's component
+    points the same way (a constant one-dimensional nullspace), up to
+    ``1 - 1/d`` when the directions fill the space. Components of norm zero
+    carry no direction and are left out.
+
+    Parameters
+    ----------
+    V : ndarray of shape (n_samples, d)
+        Nullspace components.
+
+    Returns
+    -------
+    spread : float
+        0 when no sample has a direction.
+    """
+    norms = np.linalg.norm(V, axis=1)
+    rms = float(np.sqrt(np.mean(norms**2))) if len(V) else 0.0
+    keep = norms > _ZERO_NORM * rms
+    if not np.any(keep):
+        return 0.0
+    directions = V[keep] / norms[keep, None]
+    second_moment = directions.T @ directions / len(directions)
+    return float(max(1.0 - np.linalg.eigvalsh(second_moment)[-1], 0.0))
 
 
 def _check_projections(projections, n_samples, d):
@@ -829,14 +863,17 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
     cv : None, int, cross-validation generator or iterable, default=None
         ``None``: leave one task space out (``LeaveOneGroupOut`` over
         ``groups``) when there are three or more task spaces, or two with
-        ``projections``; otherwise the ridge is chosen among ``alphas`` by
-        generalised cross-validation (closed form; summed over the local
-        models). With two task spaces and no projections, each fold would
-        fit one task space's directions alone; where its constraint is
-        constant, that fit sees nothing off its own nullspace, and the
-        held-out score rewards a ridge that crushes the policy. Where the
-        constraints turn with the state (a robot arm's), holding one of two
-        out does work: pass ``cv=LeaveOneGroupOut()`` there
+        ``projections``. With two task spaces and no projections, each fold
+        fits one task space's directions alone: where that task space's
+        constraint is constant, the fit sees nothing off its own nullspace
+        and the held-out score rewards a ridge that crushes the policy;
+        where the constraint turns with the state (a robot arm's), the
+        other directions are seen elsewhere and holding one out works. So
+        with two task spaces the folds are used when, in both, the
+        directions of ``y`` spread: more than 1e-3 of their energy off
+        their dominant direction (about 2 degrees). Otherwise the ridge is
+        chosen among ``alphas`` by generalised cross-validation (closed
+        form; summed over the local models). ``n_splits_`` says which
         (``docs/settings.md`` has the measurements). An int:
         ``GroupKFold(cv)`` over ``groups``. A generator (its ``split(X, y,
         groups)`` is called) or an iterable of ``(train, test)`` index
@@ -988,8 +1025,18 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
     def _splits(self, X, V, groups, projected):
         """The (train, test) folds, or an empty list for GCV."""
         if self.cv is None:
-            if len(np.unique(groups)) < (2 if projected else 3):
+            labels = np.unique(groups)
+            if len(labels) < 2:
                 return []
+            if len(labels) == 2 and not projected:
+                # Holding one of two out identifies nothing off the trained
+                # task space's directions unless its constraint turns.
+                turning = all(
+                    direction_spread(V[groups == label]) > _TURNING_SPREAD
+                    for label in labels
+                )
+                if not turning:
+                    return []
             return list(LeaveOneGroupOut().split(X, V, groups))
         if isinstance(self.cv, numbers.Integral):
             return list(GroupKFold(n_splits=self.cv).split(X, V, groups))

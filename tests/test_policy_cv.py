@@ -17,6 +17,7 @@ from sklearn_nullspace import (
     TwoStepNullspaceLearner,
     select_policy_alpha,
 )
+from sklearn_nullspace._policy import direction_spread
 from sklearn_nullspace.datasets import make_planar_arm
 from sklearn_nullspace.metrics import unconstrained_policy_error
 
@@ -220,14 +221,38 @@ def test_policy_alphas_and_select_policy_alpha_are_deprecated(three_spaces):
         )
 
 
-def test_two_task_spaces_hold_out_only_with_projections(three_spaces):
-    # Without projections a fold would fit one task space's directions alone
-    # (docstring of cv): GCV; with them, leave one task space out.
+def test_direction_spread_closed_form():
+    # Unit directions at +-delta (any norms): the mean outer product is
+    # diag(cos^2, sin^2), so the spread is sin^2(delta); zero rows are left out.
+    delta = 0.2
+    angles = np.tile([delta, -delta], 50)
+    norms = np.linspace(0.5, 3.0, len(angles))
+    V = norms[:, None] * np.column_stack([np.cos(angles), np.sin(angles)])
+    V = np.vstack([V, np.zeros((7, 2))])
+    assert_allclose(direction_spread(V), np.sin(delta) ** 2, rtol=1e-12)
+    assert direction_spread(V[:, ::-1] * [1.0, 0.0]) == 0.0  # one direction
+    circle = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    full = np.column_stack([np.cos(circle), np.sin(circle), np.zeros_like(circle)])
+    assert_allclose(direction_spread(full), 0.5, rtol=1e-12)
+    assert direction_spread(np.zeros((3, 2))) == 0.0
+
+
+def test_two_task_spaces_hold_out_where_the_constraints_turn(three_spaces):
+    # Without projections a fold fits one task space's directions alone
+    # (docstring of cv): constant constraints give GCV ...
     X, V, g, _ = three_spaces
     two = g < 2
     X, V, g = X[two], V[two], g[two]
     plain = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(X, V, g)
     assert plain.n_splits_ == 0
+    # ... an arm's, which turn with the posture, hold one task space out
+    arm = make_planar_arm(8, 20, task_spaces=["x", "y"], link_lengths=(1.0, 0.8))
+    spreads = [direction_spread(arm.ns[arm.groups == k]) for k in ("x", "y")]
+    assert min(spreads) > 1e-3
+    turning = ConstraintConsistentPolicyCV(RBFFeatures(30, random_state=0)).fit(
+        arm.X, arm.ns, arm.groups
+    )
+    assert turning.n_splits_ == 2
     d = make_attractor_demos(angles=(0.3, 1.4))
     projected = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(
         d["X"], d["U"], d["groups"], projections=d["N"]
