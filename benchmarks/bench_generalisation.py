@@ -57,8 +57,9 @@ Methods, per instance:
   the default before ``ConstraintConsistentPolicyCV`` (GCV's ridge): the
   "before" of the default, in the same run;
 - ``loto``: the same with ``ConstraintConsistentPolicyCV(cv=LeaveOneGroupOut(),
-  random_state=seed)``: task spaces held out whatever their number (the
-  default uses GCV with two task spaces and no projections; the table by
+  random_state=seed)``: task spaces held out whatever their number (with
+  two task spaces and no projections the default holds one out only where
+  step 1's directions turn in both, and uses GCV otherwise; the table by
   number of task spaces shows why);
 - ``constraint``: the same with ``constraint=TaskConstraintEstimator(rows,
   random_state=seed)``, ``rows`` the plant's candidate rows: ``None`` (the
@@ -673,7 +674,8 @@ def task_space_lines(frame):
         "## By the number of task spaces (no noise, median held-out nUPE)",
         "",
         "`loto` beside `gcv` shows what holding out one of two task spaces "
-        "does without projections; `loto < gcv`: instances where it is lower.",
+        "does without projections (the default does it where step 1's "
+        "directions turn); `loto < gcv`: instances where it is lower.",
         "",
         "| family | task spaces | instances | "
         + " | ".join(methods)
