@@ -13,11 +13,20 @@ learner's default step 2 on it, and reports per family
   trajectories (``predict_nullspace`` of the learner), against the true
   nullspace components;
 - the default learner's nUPE on the held-out trajectories and on fresh data;
-- the step-1 fit time.
+- the step-1 fit time;
+- with ``--cv-folds K``, a score that needs no ground truth: step 1 refitted
+  without each of ``K`` contiguous parts of every task space's samples
+  (mostly whole trajectories, as demonstrations are stored one after the
+  other) and scored (1 - E1) on that part, averaged over the parts; the
+  report then says how well picking each instance's weight by that score
+  does against the fixed weights.
 
 Usage::
 
     python benchmarks/bench_smoothing.py --n-instances 10 --n-jobs 2
+    python benchmarks/bench_smoothing.py --families toy planar2 planar3 \\
+        --smoothing 1e-5 1e-4 1e-3 1e-2 --cv-folds 5 --n-jobs 2 \\
+        --out-dir benchmarks/results/smoothing_cv
     python benchmarks/bench_smoothing.py --families toy --n-instances 1 \\
         --n-trajectories 10 --smoothing 0 1e-3 --out-dir /tmp/b
 
@@ -46,13 +55,46 @@ from _common import commit_line, source_stamp  # noqa: E402
 SMOOTHINGS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 
 
-def run_instance(family, instance, smoothings, seed, sizes):
-    """Step 1 at every weight on one instance (no noise); one row per weight."""
+def contiguous_folds(groups, n_folds):
+    """Fold ``j`` holds the ``j``-th contiguous part of every group's samples.
+
+    Demonstrations are stored trajectory after trajectory, so contiguous
+    parts hold out (mostly) whole trajectories without their labels.
+    """
+    fold = np.empty(len(groups), dtype=int)
+    for label in np.unique(groups):
+        rows = np.flatnonzero(groups == label)
+        fold[rows] = np.arange(len(rows)) * n_folds // len(rows)
+    return [np.flatnonzero(fold == j) for j in range(n_folds)]
+
+
+def held_out_e1_score(smoothing, seed, X, U, g, n_folds):
+    """Mean over contiguous folds of step 1's score (1 - E1) on the held-out part."""
+    scores = []
+    for held in contiguous_folds(g, n_folds):
+        kept = np.setdiff1d(np.arange(len(X)), held)
+        fold = NullspaceComponentRegressor(smoothing=smoothing, random_state=seed)
+        fold.fit(X[kept], U[kept], groups=g[kept])
+        scores.append(fold.score(X[held], U[held], g[held]))
+    return float(np.mean(scores))
+
+
+def run_instance(family, instance, smoothings, seed, sizes, cv_folds=0):
+    """Step 1 at every weight on one instance (no noise); one row per weight.
+
+    With ``cv_folds``, each row also has ``cv_score``: step 1's held-out
+    score under :func:`contiguous_folds`, which needs no ground truth.
+    """
     drawn = gen.draw_instance(family, instance, 0.0, seed, sizes)
     data, train, test = drawn.data, drawn.train, drawn.test
     X, U, g = data.X[train], data.U[train], data.groups[train]
     rows = []
     for smoothing in smoothings:
+        extra = {}
+        if cv_folds:
+            extra["cv_score"] = held_out_e1_score(
+                smoothing, drawn.model_seed, X, U, g, cv_folds
+            )
         start = time.perf_counter()
         step1 = NullspaceComponentRegressor(
             smoothing=smoothing, random_state=drawn.model_seed
@@ -75,6 +117,7 @@ def run_instance(family, instance, smoothings, seed, sizes):
                     drawn.fresh.pi, learner.predict(drawn.fresh.X)
                 ),
                 step1_seconds=seconds,
+                **extra,
             )
         )
     return rows
@@ -154,6 +197,8 @@ def write_markdown(frame, path, *, stamp, argv, wall, old_weights=None):
     for smoothing, row in table[families].iterrows():
         cells = [f"{row[f]:.2f}" for f in families] + [f"{row.mean():.2f}"]
         lines.append(f"| {smoothing:g} | " + " | ".join(cells) + " |")
+    if "cv_score" in frame:
+        lines += ["", *cv_pick_lines(frame)]
     if old_weights is not None:
         lines += [
             "",
@@ -175,6 +220,28 @@ def write_markdown(frame, path, *, stamp, argv, wall, old_weights=None):
     return text
 
 
+def cv_pick_lines(frame):
+    """The weight each instance's held-out E1 picks, against the fixed ones."""
+    picks = frame.loc[frame.groupby(["family", "instance"]).cv_score.idxmax()]
+    lines = [
+        "Choosing the weight per instance by step 1's held-out score (1 - E1 "
+        "on contiguous folds of every task space, no ground truth): mean "
+        "log10(held-out nUPE / the instance's best weight's) of the pick, "
+        "instances whose pick is within 1.5x of the best, and the picks.",
+        "",
+        "| family | pick | within 1.5x | picks |",
+        "|---|---|---|---|",
+    ]
+    for family, sub in picks.groupby("family", sort=False):
+        counts = sub.smoothing.value_counts().sort_index()
+        chosen = ", ".join(f"{w:g} ({n})" for w, n in counts.items())
+        lines.append(
+            f"| {family} | {sub.log_ratio.mean():.2f} | "
+            f"{int(sub.near_best.sum())} / {len(sub)} | {chosen} |"
+        )
+    return lines
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -186,6 +253,13 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-trajectories", type=int, default=None)
     parser.add_argument(
+        "--cv-folds",
+        type=int,
+        default=0,
+        help="also score every weight by step 1's held-out E1 on this many "
+        "contiguous folds per task space (0: off)",
+    )
+    parser.add_argument(
         "--out-dir", type=Path, default=Path(__file__).parent / "results"
     )
     args = parser.parse_args(argv)
@@ -196,7 +270,13 @@ def main(argv=None):
 
     def task(family, instance):
         return gen.quietly(
-            run_instance, family, instance, args.smoothing, args.seed, sizes
+            run_instance,
+            family,
+            instance,
+            args.smoothing,
+            args.seed,
+            sizes,
+            args.cv_folds,
         )
 
     # the slowest family first, so that the workers finish together

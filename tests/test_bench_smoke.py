@@ -333,11 +333,20 @@ def test_bench_smoothing_smoke(tmp_path):
     before = bench.source_stamp()
     frame, text = bench.main(
         ["--families", "planar2", "--n-instances", "1", "--n-trajectories", "8"]
-        + ["--smoothing", "0", "1e-3", "--out-dir", str(tmp_path)]
+        + ["--smoothing", "0", "1e-3", "--cv-folds", "2", "--out-dir", str(tmp_path)]
     )
     assert list(frame.smoothing) == [0.0, 1e-3]
     metrics = ["E_ns_train", "E_ns_heldout", "nUPE_heldout", "nUPE_fresh"]
     assert np.isfinite(frame[metrics]).all().all()
+    assert (frame.cv_score <= 1).all() and "held-out score" in text
+    # contiguous folds partition every group into runs of consecutive rows
+    groups = np.repeat(["a", "b"], [7, 5])
+    folds = bench.contiguous_folds(groups, 3)
+    assert sorted(np.concatenate(folds)) == list(range(12))
+    for fold in folds:
+        for label in "ab":
+            rows = fold[groups[fold] == label]
+            assert len(rows) and np.all(np.diff(rows) == 1)
     # the weight reaches the fit: the two step-1 fits differ
     assert frame.E_ns_train.iloc[0] != frame.E_ns_train.iloc[1]
     assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text
