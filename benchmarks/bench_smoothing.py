@@ -232,7 +232,8 @@ def cv_pick_lines(frame):
         "| family | pick | within 1.5x | picks |",
         "|---|---|---|---|",
     ]
-    for family, sub in picks.groupby("family", sort=False):
+    for family in [f for f in gen.FAMILIES if f in set(picks.family)]:
+        sub = picks[picks.family == family]
         counts = sub.smoothing.value_counts().sort_index()
         chosen = ", ".join(f"{w:g} ({n})" for w, n in counts.items())
         lines.append(
