@@ -46,6 +46,7 @@ import pandas as pd
 from sklearn.frozen import FrozenEstimator
 
 from sklearn_nullspace import NullspaceComponentRegressor, TwoStepNullspaceLearner
+from sklearn_nullspace._nullspace import contiguous_folds
 from sklearn_nullspace.metrics import nullspace_error, unconstrained_policy_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -55,21 +56,12 @@ from _common import commit_line, source_stamp  # noqa: E402
 SMOOTHINGS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 
 
-def contiguous_folds(groups, n_folds):
-    """Fold ``j`` holds the ``j``-th contiguous part of every group's samples.
-
-    Demonstrations are stored trajectory after trajectory, so contiguous
-    parts hold out (mostly) whole trajectories without their labels.
-    """
-    fold = np.empty(len(groups), dtype=int)
-    for label in np.unique(groups):
-        rows = np.flatnonzero(groups == label)
-        fold[rows] = np.arange(len(rows)) * n_folds // len(rows)
-    return [np.flatnonzero(fold == j) for j in range(n_folds)]
-
-
 def held_out_e1_score(smoothing, seed, X, U, g, n_folds):
-    """Mean over contiguous folds of step 1's score (1 - E1) on the held-out part."""
+    """Mean over contiguous folds of step 1's score (1 - E1) on the held-out part.
+
+    The loop of ``NullspaceComponentRegressor(smoothing=[...])``, one weight
+    at a time, so that the same fits give the fixed weights' rows.
+    """
     scores = []
     for held in contiguous_folds(g, n_folds):
         kept = np.setdiff1d(np.arange(len(X)), held)

@@ -146,7 +146,18 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         penalty chooses the smoothest ``v`` there. 0 turns it off; larger
         values bias well-determined fits, and where the nullspace has two or
         more dimensions they let ``v`` shrink into a subspace of it (see
-        ``anchor``). No effect with ``model="local_linear"``.
+        ``anchor``). No effect with ``model="local_linear"``. A list of
+        weights chooses one of them: step 1 is refitted with each without
+        each of ``smoothing_cv`` contiguous parts of every group's samples
+        (mostly whole trajectories, when the samples are stored trajectory
+        after trajectory), scored (:meth:`score`, no ground truth) on that
+        part, and the weight with the best mean score is kept (the first of
+        equal ones); this costs ``smoothing_cv`` extra fits per weight. It
+        needs enough trajectories per group that the held-out ones pass
+        among the others (fit warns when no weight predicts them). No single
+        weight suits every plant (``docs/settings.md``).
+    smoothing_cv : int, default=5
+        Number of contiguous parts per group when ``smoothing`` is a list.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10
@@ -174,6 +185,12 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         actions of one task space (the noise's share along ``v``), large for
         a group that mixes constraints. Above 0.25 fit warns
         (``docs/settings.md``).
+    smoothing_ : float
+        The smoothing weight of the fit (``smoothing``, or the one chosen
+        from the list).
+    smoothing_scores_ : ndarray of shape (n_weights, smoothing_cv)
+        With a list of weights: the held-out score of each weight (rows, in
+        the order given) on each part (columns).
     n_iter_ : ndarray of shape (n_groups,)
         LM iterations of the kept start (summed over local models).
     converged_ : ndarray of shape (n_groups,)
@@ -221,7 +238,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         "n_restarts": [Interval(numbers.Integral, 0, None, closed="left")],
         "alpha": [Interval(numbers.Real, 0, None, closed="left")],
         "anchor": [Interval(numbers.Real, 0, None, closed="left")],
-        "smoothing": [Interval(numbers.Real, 0, None, closed="left")],
+        "smoothing": [Interval(numbers.Real, 0, None, closed="left"), "array-like"],
+        "smoothing_cv": [Interval(numbers.Integral, 2, None, closed="left")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
         "tol": [Interval(numbers.Real, 0, None, closed="left")],
         "n_jobs": [numbers.Integral, None],
@@ -240,6 +258,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         alpha=0.0,
         anchor=0.0,
         smoothing=1e-4,
+        smoothing_cv=5,
         max_iter=300,
         tol=1e-10,
         n_jobs=None,
@@ -254,6 +273,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.alpha = alpha
         self.anchor = anchor
         self.smoothing = smoothing
+        self.smoothing_cv = smoothing_cv
         self.max_iter = max_iter
         self.tol = tol
         self.n_jobs = n_jobs
@@ -286,6 +306,10 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         groups = check_groups(groups, len(X))
         self.groups_ = np.unique(groups)
         w = _check_weights(sample_weight, X, groups, self.groups_)
+        if isinstance(self.smoothing, numbers.Real):
+            self.smoothing_ = float(self.smoothing)
+        else:
+            self._choose_smoothing(X, U, groups, w)
         rng = check_random_state(self.random_state)
         basis_seed = rng.randint(np.iinfo(np.int32).max)
 
@@ -299,7 +323,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             targets = [Ug] if self.anchor > 0 else initial_targets(Xg, Ug, self.init)
             wide = WideTargets(Xg, Ug) if self.init in ("auto", "differences") else None
             if self.model == "parametric":
-                smoothing = 0.0 if self.anchor > 0 else self.smoothing
+                smoothing = 0.0 if self.anchor > 0 else self.smoothing_
                 locals_[label], problem = _parametric_problem(
                     self.basis, label, Xg, Ug, wg, basis_seed, self.alpha, smoothing
                 )
@@ -338,6 +362,58 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             results = search(subs, starts, [p[2] for p in problems], **fit_kw)
         self._store(X, U, groups, w, problems, results, locals_)
         return self
+
+    def _choose_smoothing(self, X, U, groups, w):
+        """Set ``smoothing_`` to the listed weight with the best held-out score."""
+        grid = np.asarray(self.smoothing, dtype=np.float64)
+        if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)):
+            raise ValueError(
+                "smoothing must be a non-negative float or a non-empty list of "
+                f"them, got {self.smoothing!r}."
+            )
+        if np.any(grid < 0):
+            raise ValueError(f"smoothing weights must be >= 0, got {self.smoothing!r}.")
+        if self.model != "parametric" or self.anchor > 0:
+            raise ValueError(
+                "a list of smoothing weights needs model='parametric' and anchor=0, "
+                "where the weight is used."
+            )
+        folds = contiguous_folds(groups, self.smoothing_cv)
+        scores = np.empty((len(grid), len(folds)))
+        weighted = w is not None
+        for i, weight in enumerate(grid):
+            for j, held in enumerate(folds):
+                kept = np.setdiff1d(np.arange(len(X)), held)
+                fold = clone(self).set_params(smoothing=float(weight))
+                # The final fit reports its own convergence and groups.
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    warnings.simplefilter("ignore", UserWarning)
+                    fold.fit(
+                        X[kept],
+                        U[kept],
+                        groups[kept],
+                        sample_weight=w[kept] if weighted else None,
+                    )
+                scores[i, j] = fold.score(
+                    X[held],
+                    U[held],
+                    groups[held],
+                    sample_weight=w[held] if weighted else None,
+                )
+        self.smoothing_scores_ = scores
+        best = int(np.argmax(scores.mean(axis=1)))
+        self.smoothing_ = float(grid[best])
+        if scores[best].mean() < 0:
+            warnings.warn(
+                "no smoothing weight predicts the held-out parts better than "
+                f"their mean (best mean score {scores[best].mean():.3g}): they lie "
+                "where the other trajectories do not reach, and the choice of "
+                f"{self.smoothing_:g} means little. Give more trajectories per "
+                "group, or a single weight.",
+                UserWarning,
+                stacklevel=3,
+            )
 
     def _store(self, X, U, groups, w, problems, results, locals_):
         n_groups = len(self.groups_)
@@ -477,6 +553,39 @@ def _parametric_problem(template, label, Xg, Ug, wg, basis_seed, alpha, smoothin
     owned = not np.may_share_memory(features, Xg)
     problem = E1Problem(features, Ug, wg, alpha, _RCOND, smoothing, curvature, owned)
     return basis, problem
+
+
+def contiguous_folds(groups, n_folds):
+    """Held-out rows of each fold: the ``j``-th contiguous part of every group.
+
+    Demonstrations are stored trajectory after trajectory, so contiguous
+    parts of a group's rows hold out (mostly) whole trajectories without
+    their labels, and every fold keeps samples of every group.
+
+    Parameters
+    ----------
+    groups : ndarray of shape (n_samples,)
+        Group labels.
+    n_folds : int
+        Number of parts per group.
+
+    Returns
+    -------
+    folds : list of ndarray of int
+        The held-out row indices of each fold.
+    """
+    labels, counts = np.unique(groups, return_counts=True)
+    if counts.min() < 2 * n_folds:
+        small = labels[np.argmin(counts)]
+        raise ValueError(
+            f"group {_label(small)!r} has {counts.min()} samples, too few for "
+            f"{n_folds} held-out parts; use fewer (smoothing_cv) or a single weight."
+        )
+    fold = np.empty(len(groups), dtype=int)
+    for label in labels:
+        rows = np.flatnonzero(groups == label)
+        fold[rows] = np.arange(len(rows)) * n_folds // len(rows)
+    return [np.flatnonzero(fold == j) for j in range(n_folds)]
 
 
 def _predict_groups(groups, fitted, n_samples):

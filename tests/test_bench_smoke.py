@@ -10,6 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from numpy.testing import assert_allclose
+
+from sklearn_nullspace import NullspaceComponentRegressor
 
 pytestmark = pytest.mark.bench
 
@@ -339,14 +342,13 @@ def test_bench_smoothing_smoke(tmp_path):
     metrics = ["E_ns_train", "E_ns_heldout", "nUPE_heldout", "nUPE_fresh"]
     assert np.isfinite(frame[metrics]).all().all()
     assert (frame.cv_score <= 1).all() and "held-out score" in text
-    # contiguous folds partition every group into runs of consecutive rows
-    groups = np.repeat(["a", "b"], [7, 5])
-    folds = bench.contiguous_folds(groups, 3)
-    assert sorted(np.concatenate(folds)) == list(range(12))
-    for fold in folds:
-        for label in "ab":
-            rows = fold[groups[fold] == label]
-            assert len(rows) and np.all(np.diff(rows) == 1)
+    # the committed picks are the estimator's: its scores are the bench's
+    drawn = bench.gen.draw_instance("planar2", 0, 0.0, 0, bench.gen.instance_sizes(8))
+    X, U, g = (drawn.data[k][drawn.train] for k in ("X", "U", "groups"))
+    est = NullspaceComponentRegressor(
+        smoothing=[0.0, 1e-3], smoothing_cv=2, random_state=drawn.model_seed
+    ).fit(X, U, groups=g)
+    assert_allclose(est.smoothing_scores_.mean(axis=1), frame.cv_score, rtol=0, atol=0)
     # the weight reaches the fit: the two step-1 fits differ
     assert frame.E_ns_train.iloc[0] != frame.E_ns_train.iloc[1]
     assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text

@@ -135,6 +135,84 @@ def test_smoothing_beats_none_on_planar_task_space():
     assert errors["strong"] < 0.2 * errors["none"]
 
 
+def test_a_list_of_smoothing_weights_picks_by_held_out_e1():
+    # The task space above: held-out E1 on contiguous thirds prefers 1e-3,
+    # the weight that the truth prefers too (E_ns 5x lower than without),
+    # and the final fit is the plain fit at that weight.
+    from sklearn.base import clone
+
+    from sklearn_nullspace import RBFFeatures
+    from sklearn_nullspace._nullspace import contiguous_folds
+    from sklearn_nullspace.datasets import make_planar_arm
+
+    data = make_planar_arm(task_spaces=("xy",), random_state=3001)
+    est = NullspaceComponentRegressor(
+        RBFFeatures(36, random_state=3001),
+        smoothing=[0.0, 1e-3],
+        smoothing_cv=3,
+        random_state=3001,
+    ).fit(data.X, data.U)
+    assert est.smoothing_ == 1e-3 and est.smoothing_scores_.shape == (2, 3)
+    plain = clone(est).set_params(smoothing=1e-3).fit(data.X, data.U)
+    assert np.array_equal(est.predict(data.X), plain.predict(data.X))
+    # the scores are those of the folds, refitted by hand
+    held = contiguous_folds(np.zeros(len(data.X)), 3)[1]
+    kept = np.setdiff1d(np.arange(len(data.X)), held)
+    fold = clone(plain).set_params(smoothing=0.0).fit(data.X[kept], data.U[kept])
+    score = fold.score(data.X[held], data.U[held])
+    assert est.smoothing_scores_[0, 1] == score
+
+
+def test_a_smoothing_list_warns_where_no_weight_predicts_the_held_out_parts():
+    # Two trajectories per held-out half: each half lies where the other
+    # does not reach, and every weight scores below the mean's 0.
+    from sklearn_nullspace import RBFFeatures
+    from sklearn_nullspace.datasets import make_toy
+
+    toy = make_toy(
+        policy="sinusoidal",
+        n_constraints=1,
+        n_trajectories=4,
+        n_steps=20,
+        random_state=0,
+    )
+    est = NullspaceComponentRegressor(
+        RBFFeatures(16, random_state=0),
+        smoothing=[0.0, 1e-2],
+        smoothing_cv=2,
+        random_state=0,
+    )
+    with pytest.warns(UserWarning, match="no smoothing weight predicts"):
+        est.fit(toy.X, toy.U)
+    assert (est.smoothing_scores_.mean(axis=1) < 0).all()
+
+
+def test_contiguous_folds_and_bad_smoothing_lists():
+    from sklearn_nullspace._nullspace import contiguous_folds
+
+    groups = np.repeat(["a", "b"], [7, 6])
+    folds = contiguous_folds(groups, 3)
+    assert sorted(np.concatenate(folds).tolist()) == list(range(13))
+    for fold in folds:  # every fold: a run of consecutive rows of each group
+        for label in "ab":
+            rows = fold[groups[fold] == label]
+            assert len(rows) >= 2 and np.all(np.diff(rows) == 1)
+    with pytest.raises(ValueError, match="group 'b' has 6 samples"):
+        contiguous_folds(groups, 4)
+    rng = np.random.default_rng(0)
+    X, U = rng.normal(size=(40, 2)), rng.normal(size=(40, 2))
+    for bad, match in (
+        ([], "non-empty list"),
+        ([1e-4, -1.0], ">= 0"),
+        ([[1e-4]], "non-empty list"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            NullspaceComponentRegressor(smoothing=bad).fit(X, U)
+    for params in ({"anchor": 1e-3}, {"model": "local_linear"}):
+        with pytest.raises(ValueError, match="model='parametric' and anchor=0"):
+            NullspaceComponentRegressor(smoothing=[0.0, 1e-3], **params).fit(X, U)
+
+
 @pytest.mark.parametrize("seed, group", [(2010, 0), (2018, 1)])
 def test_escape_leaves_a_wrong_way_local_minimum(seed, group, monkeypatch):
     # Toy sinusoidal groups where the start search alone stalls 30-150x above
