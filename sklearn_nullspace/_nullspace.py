@@ -308,6 +308,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         w = _check_weights(sample_weight, X, groups, self.groups_)
         if isinstance(self.smoothing, numbers.Real):
             self.smoothing_ = float(self.smoothing)
+            self.__dict__.pop("smoothing_scores_", None)  # of an earlier fit
         else:
             self._choose_smoothing(X, U, groups, w)
         rng = check_random_state(self.random_state)

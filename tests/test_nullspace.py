@@ -155,6 +155,7 @@ def test_a_list_of_smoothing_weights_picks_by_held_out_e1():
     assert est.smoothing_ == 1e-3 and est.smoothing_scores_.shape == (2, 3)
     plain = clone(est).set_params(smoothing=1e-3).fit(data.X, data.U)
     assert np.array_equal(est.predict(data.X), plain.predict(data.X))
+    assert plain.smoothing_ == 1e-3 and not hasattr(plain, "smoothing_scores_")
     # the scores are those of the folds, refitted by hand
     held = contiguous_folds(np.zeros(len(data.X)), 3)[1]
     kept = np.setdiff1d(np.arange(len(data.X)), held)
