@@ -153,15 +153,15 @@ def test_a_list_of_smoothing_weights_picks_by_held_out_e1():
         random_state=3001,
     ).fit(data.X, data.U)
     assert est.smoothing_ == 1e-3 and est.smoothing_scores_.shape == (2, 3)
-    plain = clone(est).set_params(smoothing=1e-3).fit(data.X, data.U)
-    assert np.array_equal(est.predict(data.X), plain.predict(data.X))
-    assert plain.smoothing_ == 1e-3 and not hasattr(plain, "smoothing_scores_")
     # the scores are those of the folds, refitted by hand
     held = contiguous_folds(np.zeros(len(data.X)), 3)[1]
     kept = np.setdiff1d(np.arange(len(data.X)), held)
-    fold = clone(plain).set_params(smoothing=0.0).fit(data.X[kept], data.U[kept])
-    score = fold.score(data.X[held], data.U[held])
-    assert est.smoothing_scores_[0, 1] == score
+    fold = clone(est).set_params(smoothing=0.0).fit(data.X[kept], data.U[kept])
+    assert est.smoothing_scores_[0, 1] == fold.score(data.X[held], data.U[held])
+    chosen = est.predict(data.X)
+    est.set_params(smoothing=1e-3).fit(data.X, data.U)  # the plain fit
+    assert np.array_equal(est.predict(data.X), chosen)
+    assert not hasattr(est, "smoothing_scores_")
 
 
 def test_a_smoothing_list_warns_where_no_weight_predicts_the_held_out_parts():
