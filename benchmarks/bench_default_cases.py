@@ -24,6 +24,9 @@ each on held-out trajectories (20 %, seed 0) and on fresh data. Methods:
   ridge by GCV: the default before ``ConstraintConsistentPolicyCV``;
 - ``default``: ``TwoStepNullspaceLearner(NullspaceComponentRegressor(
   random_state=0))``, every setting at its default;
+- ``smoothing cv``: the default with step 1's smoothing weight chosen by
+  held-out E1, ``NullspaceComponentRegressor(smoothing=SMOOTHING_GRID,
+  random_state=0)`` (``bench_smoothing.py --cv-folds``'s grid);
 - ``jacobian``: the default with ``constraint=TaskConstraintEstimator(
   arm.plant.jacobian, random_state=0)``;
 - ``direct``: the paper's direct regression (``paper.planar.make_direct``);
@@ -68,7 +71,9 @@ from _common import REPO, commit_line, source_stamp  # noqa: E402
 sys.path.insert(0, str(REPO))
 from paper import planar as paper_planar  # noqa: E402
 
-METHODS = ("before", "default", "jacobian", "direct", "true ns")
+METHODS = ("before", "default", "smoothing cv", "jacobian", "direct", "true ns")
+#: The smoothing weights ``smoothing cv`` chooses from.
+SMOOTHING_GRID = (1e-5, 1e-4, 1e-3, 1e-2)
 ARMS = {
     "paper's arm": {},
     "2-link, rows [1 0] / [0 1] / [1 1]/sqrt2": dict(
@@ -101,6 +106,9 @@ def fit(method, data, train):
         policy = ConstraintConsistentPolicy(random_state=0)
         return TwoStepNullspaceLearner(step1, policy).fit(X, U, g)
     if method == "default":
+        return TwoStepNullspaceLearner(step1).fit(X, U, g)
+    if method == "smoothing cv":
+        step1.set_params(smoothing=list(SMOOTHING_GRID))
         return TwoStepNullspaceLearner(step1).fit(X, U, g)
     if method == "jacobian":
         constraint = TaskConstraintEstimator(data.plant.jacobian, random_state=0)
