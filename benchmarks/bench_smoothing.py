@@ -24,7 +24,7 @@ learner's default step 2 on it, and reports per family
 Usage::
 
     python benchmarks/bench_smoothing.py --n-instances 10 --n-jobs 2
-    python benchmarks/bench_smoothing.py --families toy planar2 planar3 \\
+    python benchmarks/bench_smoothing.py --families toy planar2 planar3 planar4 \\
         --smoothing 1e-5 1e-4 1e-3 1e-2 --cv-folds 5 --n-jobs 2 \\
         --out-dir benchmarks/results/smoothing_cv
     python benchmarks/bench_smoothing.py --families toy --n-instances 1 \\
