@@ -46,7 +46,7 @@ import pandas as pd
 from sklearn.frozen import FrozenEstimator
 
 from sklearn_nullspace import NullspaceComponentRegressor, TwoStepNullspaceLearner
-from sklearn_nullspace._nullspace import contiguous_folds
+from sklearn_nullspace._nullspace import contiguous_folds, pick_smoothing
 from sklearn_nullspace.metrics import nullspace_error, unconstrained_policy_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -214,10 +214,17 @@ def write_markdown(frame, path, *, stamp, argv, wall, old_weights=None):
 
 def cv_pick_lines(frame):
     """The weight each instance's held-out E1 picks, against the fixed ones."""
-    picks = frame.loc[frame.groupby(["family", "instance"]).cv_score.idxmax()]
+    picks = pd.DataFrame(
+        [
+            sub.iloc[pick_smoothing(sub.smoothing, sub.cv_score)]
+            for _, sub in frame.groupby(["family", "instance"], sort=False)
+        ]
+    )
     lines = [
         "Choosing the weight per instance by step 1's held-out score (1 - E1 "
-        "on contiguous folds of every task space, no ground truth): mean "
+        "on contiguous folds of every task space, no ground truth; the "
+        "smallest weight whose held-out error is within 3 % of the best, as "
+        "`NullspaceComponentRegressor(smoothing=[...])` does): mean "
         "log10(held-out nUPE / the instance's best weight's) of the pick, "
         "instances whose pick is within 1.5x of the best, and the picks.",
         "",

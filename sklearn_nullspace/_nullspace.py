@@ -49,6 +49,9 @@ __all__ = ["NullspaceComponentRegressor"]
 # (relative_error_) is not one constraint family: step 1 warns. Measured in
 # benchmarks/results/mixed_groups.md.
 MIXED_GROUP_ERROR = 0.25
+# Held-out errors within this fraction of the best count as equal when a
+# list of smoothing weights is chosen from (pick_smoothing).
+_SMOOTHING_TIE = 0.03
 
 
 def _relative_error(U, V):
@@ -151,11 +154,12 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         each of ``smoothing_cv`` contiguous parts of every group's samples
         (mostly whole trajectories, when the samples are stored trajectory
         after trajectory), scored (:meth:`score`, no ground truth) on that
-        part, and the weight with the best mean score is kept (the first of
-        equal ones); this costs ``smoothing_cv`` extra fits per weight. It
-        needs enough trajectories per group that the held-out ones pass
-        among the others (fit warns when no weight predicts them). No single
-        weight suits every plant (``docs/settings.md``).
+        part, and the smallest weight whose mean held-out error ``1 -
+        score`` is within 3 % of the best is kept; this costs
+        ``smoothing_cv`` extra fits per weight. It needs enough trajectories
+        per group that the held-out ones pass among the others (fit warns
+        when no weight predicts them). No single weight suits every plant
+        (``docs/settings.md``).
     smoothing_cv : int, default=5
         Number of contiguous parts per group when ``smoothing`` is a list.
     max_iter : int, default=300
@@ -403,7 +407,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                     sample_weight=w[held] if weighted else None,
                 )
         self.smoothing_scores_ = scores
-        best = int(np.argmax(scores.mean(axis=1)))
+        best = pick_smoothing(grid, scores.mean(axis=1))
         self.smoothing_ = float(grid[best])
         if scores[best].mean() < 0:
             warnings.warn(
@@ -554,6 +558,20 @@ def _parametric_problem(template, label, Xg, Ug, wg, basis_seed, alpha, smoothin
     owned = not np.may_share_memory(features, Xg)
     problem = E1Problem(features, Ug, wg, alpha, _RCOND, smoothing, curvature, owned)
     return basis, problem
+
+
+def pick_smoothing(weights, scores):
+    """Index of the weight a list of smoothing weights keeps.
+
+    The smallest weight whose mean held-out error ``1 - score`` is within
+    ``_SMOOTHING_TIE`` of the best one's: errors that close are within the
+    folds' noise, and the least smoothing that predicts the held-out parts
+    as well biases the fit least.
+    """
+    weights = np.asarray(weights, dtype=np.float64)
+    errors = 1.0 - np.asarray(scores, dtype=np.float64)
+    tied = np.flatnonzero(errors <= (1.0 + _SMOOTHING_TIE) * errors.min())
+    return int(tied[np.argmin(weights[tied])])
 
 
 def contiguous_folds(groups, n_folds):

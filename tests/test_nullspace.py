@@ -188,6 +188,18 @@ def test_a_smoothing_list_warns_where_no_weight_predicts_the_held_out_parts():
     assert (est.smoothing_scores_.mean(axis=1) < 0).all()
 
 
+def test_pick_smoothing_keeps_the_smallest_near_best_weight():
+    from sklearn_nullspace._nullspace import pick_smoothing
+
+    weights = [1e-2, 1e-5, 1e-3]
+    # held-out errors 1.0e-6, 2e-6, 1.02e-6: 1e-3 is within 3 % of the best
+    assert pick_smoothing(weights, 1 - np.array([1.0e-6, 2e-6, 1.02e-6])) == 2
+    # 5 % apart: the better one
+    assert pick_smoothing(weights, 1 - np.array([1.0e-6, 2e-6, 1.05e-6])) == 0
+    # exact ties (noise-free fits): the smallest weight
+    assert pick_smoothing(weights, [1.0, 1.0, 1.0]) == 1
+
+
 def test_contiguous_folds_and_bad_smoothing_lists():
     from sklearn_nullspace._nullspace import contiguous_folds
 
