@@ -46,7 +46,7 @@ import pandas as pd
 from sklearn.frozen import FrozenEstimator
 
 from sklearn_nullspace import NullspaceComponentRegressor, TwoStepNullspaceLearner
-from sklearn_nullspace._nullspace import contiguous_folds, pick_smoothing
+from sklearn_nullspace._nullspace import pick_smoothing
 from sklearn_nullspace.metrics import nullspace_error, unconstrained_policy_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -56,37 +56,28 @@ from _common import commit_line, source_stamp  # noqa: E402
 SMOOTHINGS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 
 
-def held_out_e1_score(smoothing, seed, X, U, g, n_folds):
-    """Mean over contiguous folds of step 1's score (1 - E1) on the held-out part.
-
-    The loop of ``NullspaceComponentRegressor(smoothing=[...])``, one weight
-    at a time, so that the same fits give the fixed weights' rows.
-    """
-    scores = []
-    for held in contiguous_folds(g, n_folds):
-        kept = np.setdiff1d(np.arange(len(X)), held)
-        fold = NullspaceComponentRegressor(smoothing=smoothing, random_state=seed)
-        fold.fit(X[kept], U[kept], groups=g[kept])
-        scores.append(fold.score(X[held], U[held], g[held]))
-    return float(np.mean(scores))
-
-
 def run_instance(family, instance, smoothings, seed, sizes, cv_folds=0):
     """Step 1 at every weight on one instance (no noise); one row per weight.
 
-    With ``cv_folds``, each row also has ``cv_score``: step 1's held-out
-    score under :func:`contiguous_folds`, which needs no ground truth.
+    With ``cv_folds``, each row also has ``cv_score``: step 1's mean
+    held-out score on ``cv_folds`` contiguous parts of every task space,
+    which needs no ground truth, from
+    ``NullspaceComponentRegressor(smoothing=list(smoothings))``.
     """
     drawn = gen.draw_instance(family, instance, 0.0, seed, sizes)
     data, train, test = drawn.data, drawn.train, drawn.test
     X, U, g = data.X[train], data.U[train], data.groups[train]
+    cv_scores = [None] * len(smoothings)
+    if cv_folds:
+        chooser = NullspaceComponentRegressor(
+            smoothing=list(smoothings),
+            smoothing_cv=cv_folds,
+            random_state=drawn.model_seed,
+        ).fit(X, U, groups=g)
+        cv_scores = chooser.smoothing_scores_.mean(axis=1)
     rows = []
-    for smoothing in smoothings:
-        extra = {}
-        if cv_folds:
-            extra["cv_score"] = held_out_e1_score(
-                smoothing, drawn.model_seed, X, U, g, cv_folds
-            )
+    for smoothing, cv_score in zip(smoothings, cv_scores, strict=True):
+        extra = {} if cv_score is None else {"cv_score": float(cv_score)}
         start = time.perf_counter()
         step1 = NullspaceComponentRegressor(
             smoothing=smoothing, random_state=drawn.model_seed

@@ -342,13 +342,19 @@ def test_bench_smoothing_smoke(tmp_path):
     metrics = ["E_ns_train", "E_ns_heldout", "nUPE_heldout", "nUPE_fresh"]
     assert np.isfinite(frame[metrics]).all().all()
     assert (frame.cv_score <= 1).all() and "held-out score" in text
-    # the committed picks are the estimator's: its scores are the bench's
-    drawn = bench.gen.draw_instance("planar2", 0, 0.0, 0, bench.gen.instance_sizes(8))
+    # the committed CV run is reproduced by the estimator (it was made by a
+    # loop of the script's own): one planar2 instance, every weight
+    committed = pd.read_csv(
+        BENCHMARKS / "results" / "smoothing_cv" / "smoothing.csv",
+        dtype={"commit": str},
+    )
+    row = committed[(committed.family == "planar2") & (committed.instance == 0)]
+    drawn = bench.gen.draw_instance("planar2", 0, 0.0, 0, bench.gen.instance_sizes())
     X, U, g = (drawn.data[k][drawn.train] for k in ("X", "U", "groups"))
     est = NullspaceComponentRegressor(
-        smoothing=[0.0, 1e-3], smoothing_cv=2, random_state=drawn.model_seed
+        smoothing=list(row.smoothing), smoothing_cv=5, random_state=drawn.model_seed
     ).fit(X, U, groups=g)
-    assert_allclose(est.smoothing_scores_.mean(axis=1), frame.cv_score, rtol=0, atol=0)
+    assert_allclose(est.smoothing_scores_.mean(axis=1), row.cv_score, rtol=1e-12)
     # the weight reaches the fit: the two step-1 fits differ
     assert frame.E_ns_train.iloc[0] != frame.E_ns_train.iloc[1]
     assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text
