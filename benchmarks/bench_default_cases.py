@@ -20,13 +20,14 @@ them as that user would and scores them as users meet them:
 each on held-out trajectories (20 %, seed 0) and on fresh data. Methods:
 
 - ``before``: ``TwoStepNullspaceLearner(NullspaceComponentRegressor(
-  random_state=0), ConstraintConsistentPolicy(random_state=0))``, step 2's
-  ridge by GCV: the default before ``ConstraintConsistentPolicyCV``;
+  smoothing=1e-4, random_state=0), ConstraintConsistentPolicy(
+  random_state=0))``, step 2's ridge by GCV: the default before
+  ``ConstraintConsistentPolicyCV`` and ``smoothing="auto"``;
+- ``fixed smoothing``: ``TwoStepNullspaceLearner(NullspaceComponentRegressor(
+  smoothing=1e-4, random_state=0))``: the default before step 1's
+  smoothing weight was chosen by held-out E1 (``smoothing="auto"``);
 - ``default``: ``TwoStepNullspaceLearner(NullspaceComponentRegressor(
   random_state=0))``, every setting at its default;
-- ``smoothing cv``: the default with step 1's smoothing weight chosen by
-  held-out E1, ``NullspaceComponentRegressor(smoothing=SMOOTHING_GRID,
-  random_state=0)`` (``bench_smoothing.py --cv-folds``'s grid);
 - ``jacobian``: the default with ``constraint=TaskConstraintEstimator(
   arm.plant.jacobian, random_state=0)``;
 - ``direct``: the paper's direct regression (``paper.planar.make_direct``);
@@ -71,9 +72,7 @@ from _common import REPO, commit_line, source_stamp  # noqa: E402
 sys.path.insert(0, str(REPO))
 from paper import planar as paper_planar  # noqa: E402
 
-METHODS = ("before", "default", "smoothing cv", "jacobian", "direct", "true ns")
-#: The smoothing weights ``smoothing cv`` chooses from.
-SMOOTHING_GRID = (1e-5, 1e-4, 1e-3, 1e-2)
+METHODS = ("before", "fixed smoothing", "default", "jacobian", "direct", "true ns")
 ARMS = {
     "paper's arm": {},
     "2-link, rows [1 0] / [0 1] / [1 1]/sqrt2": dict(
@@ -104,11 +103,11 @@ def fit(method, data, train):
     step1 = NullspaceComponentRegressor(random_state=0)
     if method == "before":
         policy = ConstraintConsistentPolicy(random_state=0)
+        step1.set_params(smoothing=1e-4)
         return TwoStepNullspaceLearner(step1, policy).fit(X, U, g)
-    if method == "default":
-        return TwoStepNullspaceLearner(step1).fit(X, U, g)
-    if method == "smoothing cv":
-        step1.set_params(smoothing=list(SMOOTHING_GRID))
+    if method == "fixed smoothing":
+        step1.set_params(smoothing=1e-4)
+    if method in ("default", "fixed smoothing"):
         return TwoStepNullspaceLearner(step1).fit(X, U, g)
     if method == "jacobian":
         constraint = TaskConstraintEstimator(data.plant.jacobian, random_state=0)

@@ -51,8 +51,12 @@ Methods, per instance:
 - ``default``: ``TwoStepNullspaceLearner(NullspaceComponentRegressor(
   random_state=seed), ConstraintConsistentPolicyCV(random_state=seed))``,
   every setting at its default (the learner's own default step 2, which it
-  seeds with step 1's ``random_state``): step 2's relative ridge chosen by
-  holding out one task space at a time;
+  seeds with step 1's ``random_state``): step 1's smoothing weight chosen by
+  held-out E1 (``smoothing="auto"``), step 2's relative ridge by holding out
+  one task space at a time;
+- ``fixed smoothing``: the same with ``NullspaceComponentRegressor(
+  smoothing=1e-4)``, the default before ``"auto"``: its "before", fitted in
+  the same run (its fit time is the yardstick of the time target);
 - ``gcv``: the same with ``ConstraintConsistentPolicy(random_state=seed)``,
   the default before ``ConstraintConsistentPolicyCV`` (GCV's ridge): the
   "before" of the default, in the same run;
@@ -163,6 +167,7 @@ from paper import toy as paper_toy  # noqa: E402
 FAMILIES = ("toy", "planar2", "planar3", "planar4", "lwr7")
 METHODS = (
     "default",
+    "fixed smoothing",
     "constraint",
     "gcv",
     "loto",
@@ -508,6 +513,25 @@ def run_instance(family, instance, noise, seed, sizes):
     step1, t_step1 = _timed(
         lambda: NullspaceComponentRegressor(random_state=model_seed).fit(X, U, groups=g)
     )
+    fixed, t_fixed = _timed(
+        lambda: NullspaceComponentRegressor(
+            smoothing=1e-4, random_state=model_seed
+        ).fit(X, U, groups=g)
+    )
+    learner = TwoStepNullspaceLearner(
+        FrozenEstimator(fixed), ConstraintConsistentPolicyCV(random_state=model_seed)
+    )
+    _, seconds = _timed(lambda: learner.fit(X, U, g))
+    record(
+        "fixed smoothing",
+        learner.predict(test.X),
+        learner.predict(fresh.X),
+        t_fixed + seconds,
+        E_ns_heldout=nullspace_error(
+            test.ns, learner.predict_nullspace(test.X, test.groups)
+        ),
+        rel_alpha=float(learner.policy_.alpha_),
+    )
     for method in TWO_STEP:
         constraint = None
         if method == "constraint":
@@ -705,7 +729,8 @@ def target_lines(frame):
         "## Targets (defaults only, held-out trajectories, no noise)",
         "",
         "| family | default median <= step1_best median | p90 <= 10x median | "
-        "beats direct in >= 95 % | fit time <= 2x gcv's | stretch: <= max(2x "
+        "beats direct in >= 95 % | fit time <= 2x fixed smoothing's | stretch: "
+        "<= max(2x "
         "oracle, 1e-2) |",
         "|---|---|---|---|---|---|",
     ]
@@ -719,7 +744,8 @@ def target_lines(frame):
         default, best = by("default"), by("step1_best")
         wins = (default < by("direct")).mean()
         time_ratio = (
-            by("default", "fit_seconds").median() / by("gcv", "fit_seconds").median()
+            by("default", "fit_seconds").median()
+            / by("fixed smoothing", "fit_seconds").median()
         )
         stretch = max(2 * by("oracle").median(), 1e-2)
         cells = [

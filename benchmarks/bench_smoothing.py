@@ -14,12 +14,13 @@ learner's default step 2 on it, and reports per family
   nullspace components;
 - the default learner's nUPE on the held-out trajectories and on fresh data;
 - the step-1 fit time;
-- with ``--cv-folds K``, a score that needs no ground truth: step 1 refitted
-  without each of ``K`` contiguous parts of every task space's samples
-  (mostly whole trajectories, as demonstrations are stored one after the
-  other) and scored (1 - E1) on that part, averaged over the parts; the
-  report then says how well picking each instance's weight by that score
-  does against the fixed weights.
+- with ``--cv-folds K``, a score that needs no ground truth: step 1's
+  held-out E1 (as 1 - E1) on each of ``K`` contiguous parts of every task
+  space's samples (mostly whole trajectories, as demonstrations are stored
+  one after the other), predicted by the fit without that part (to first
+  order, ``NullspaceComponentRegressor(smoothing=[...])``), averaged over
+  the parts; the report then says how well picking each instance's weight
+  by that score does against the fixed weights, and what the pick costs.
 
 Usage::
 
@@ -67,17 +68,19 @@ def run_instance(family, instance, smoothings, seed, sizes, cv_folds=0):
     drawn = gen.draw_instance(family, instance, 0.0, seed, sizes)
     data, train, test = drawn.data, drawn.train, drawn.test
     X, U, g = data.X[train], data.U[train], data.groups[train]
-    cv_scores = [None] * len(smoothings)
+    cv_scores, cv_extra = [None] * len(smoothings), {}
     if cv_folds:
+        start = time.perf_counter()
         chooser = NullspaceComponentRegressor(
             smoothing=list(smoothings),
             smoothing_cv=cv_folds,
             random_state=drawn.model_seed,
         ).fit(X, U, groups=g)
+        cv_extra = {"cv_seconds": time.perf_counter() - start}
         cv_scores = chooser.smoothing_scores_.mean(axis=1)
     rows = []
     for smoothing, cv_score in zip(smoothings, cv_scores, strict=True):
-        extra = {} if cv_score is None else {"cv_score": float(cv_score)}
+        extra = {} if cv_score is None else {"cv_score": float(cv_score), **cv_extra}
         start = time.perf_counter()
         step1 = NullspaceComponentRegressor(
             smoothing=smoothing, random_state=drawn.model_seed
@@ -217,18 +220,24 @@ def cv_pick_lines(frame):
         "smallest weight whose held-out error is within 3 % of the best, as "
         "`NullspaceComponentRegressor(smoothing=[...])` does): mean "
         "log10(held-out nUPE / the instance's best weight's) of the pick, "
-        "instances whose pick is within 1.5x of the best, and the picks.",
+        "instances whose pick is within 1.5x of the best, the picks, and the "
+        "median step-1 fit time of the pick (all weights scored, one chosen) "
+        "against that of a single weight (1e-4, or any where the grid lacks it).",
         "",
-        "| family | pick | within 1.5x | picks |",
-        "|---|---|---|---|",
+        "| family | pick | within 1.5x | picks | step 1 s, pick / one weight |",
+        "|---|---|---|---|---|",
     ]
     for family in [f for f in gen.FAMILIES if f in set(picks.family)]:
         sub = picks[picks.family == family]
         counts = sub.smoothing.value_counts().sort_index()
         chosen = ", ".join(f"{w:g} ({n})" for w, n in counts.items())
+        fam = frame[frame.family == family]
+        one = fam[fam.smoothing == 1e-4]
+        one = fam if one.empty else one
         lines.append(
             f"| {family} | {sub.log_ratio.mean():.2f} | "
-            f"{int(sub.near_best.sum())} / {len(sub)} | {chosen} |"
+            f"{int(sub.near_best.sum())} / {len(sub)} | {chosen} | "
+            f"{sub.cv_seconds.median():.2g} / {one.step1_seconds.median():.2g} |"
         )
     return lines
 

@@ -13,8 +13,15 @@ refinement's penalty. The search over starts lives in
 """
 
 import numpy as np
+import scipy.linalg
 
-from sklearn_nullspace._lm import Orthonormal, levenberg_marquardt_e1
+from sklearn_nullspace._lm import (
+    Orthonormal,
+    e1_residuals,
+    khatri_rao_gram,
+    khatri_rao_rhs,
+    levenberg_marquardt_e1,
+)
 from sklearn_nullspace._local import place_centers, receptive_weights, with_bias
 from sklearn_nullspace._penalties import (
     anchor_path,
@@ -87,13 +94,76 @@ class E1Problem:
         self.penalty = self.ridge if alpha > 0 else None
         w = np.ones(len(U)) if weights is None else weights
         self.scale = float(w @ (U * U).sum(axis=1))
-        self.refine_penalty = None
-        if smoothing > 0 and curvature is not None:
-            self.refine_penalty = smoothing_penalty(
-                curvature(self.basis), smoothing, self.penalty
-            )
+        self._curvature, self._curvature_gram = curvature, None
+        self.set_smoothing(smoothing)
         mean_sq = self.scale / max(w.sum(), np.finfo(float).tiny)
         self.eps2 = 1e-12 * mean_sq
+
+    def set_smoothing(self, smoothing):
+        """Make ``smoothing`` the weight of the refinement's curvature penalty."""
+        self.refine_penalty = None
+        if smoothing > 0 and self._curvature is not None:
+            if self._curvature_gram is None:  # the same for every weight
+                self._curvature_gram = self._curvature(self.basis)
+            self.refine_penalty = smoothing_penalty(
+                self._curvature_gram, smoothing, self.penalty
+            )
+
+    def held_out_outputs(self, C, parts, refined):
+        """Outputs on each part of the rows of the fit without that part.
+
+        The fit without the rows ``B`` is approximated by one Gauss-Newton
+        step from the kept fit's coefficients ``C`` on the objective without
+        them (with the refinement's penalty if ``refined``)::
+
+            C_B = C - (H - H_B)^-1 (g - g_B),
+
+        with ``H`` and ``g`` the Gauss-Newton matrix and gradient of the
+        whole objective at ``C`` and ``H_B``, ``g_B`` the rows' share. The
+        features stay those of all the rows. It costs two Gram matrices and
+        one solve per part instead of a refit with its start search.
+
+        Parameters
+        ----------
+        C : ndarray of shape (d, rank)
+            Coefficients of a kept fit of this problem.
+        parts : list of ndarray of int
+            Row indices of each held-out part.
+        refined : bool
+            Whether ``C`` minimises the refinement's objective (else the
+            search's, the ridge alone).
+
+        Returns
+        -------
+        outputs : list of ndarray of shape (len(part), d)
+            ``v`` at each part's rows under its approximate refit.
+        """
+        Q = self.basis.Q
+        d, rank = C.shape
+        r, G = e1_residuals(Q @ C.T, self.U, self.eps2)
+        w = self.weights
+        H = khatri_rao_gram(G, Q, w)
+        grad = khatri_rao_rhs(G, Q, r, w).ravel()
+        penalty = self.refine_penalty if refined else self.penalty
+        if penalty is not None:
+            if penalty.ndim == 1:
+                H[np.diag_indices_from(H)] += np.tile(penalty, d)
+                grad += np.tile(penalty, d) * C.ravel()
+            else:
+                H += np.kron(np.eye(d), penalty)
+                grad += (C @ penalty).ravel()
+        outputs = []
+        for rows in parts:
+            wb = None if w is None else w[rows]
+            H_kept = H - khatri_rao_gram(G[rows], Q[rows], wb)
+            g_kept = grad - khatri_rao_rhs(G[rows], Q[rows], r[rows], wb).ravel()
+            try:
+                step = scipy.linalg.solve(H_kept, -g_kept, assume_a="pos")
+            except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+                # Features the kept rows do not excite: the least-norm step.
+                step = scipy.linalg.lstsq(H_kept, -g_kept)[0]
+            outputs.append(Q[rows] @ (C + step.reshape(d, rank)).T)
+        return outputs
 
     def exact(self, res):
         """Whether an LM result is in the zero-residual basin."""

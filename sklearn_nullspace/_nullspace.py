@@ -22,6 +22,7 @@ from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
+from sklearn.utils.parallel import Parallel
 from sklearn.utils.validation import (
     _check_sample_weight,
     check_is_fitted,
@@ -31,7 +32,7 @@ from sklearn_nullspace._basis import RBFFeatures, linear_in_features
 from sklearn_nullspace._e1 import E1Problem, local_linear_problems
 from sklearn_nullspace._local import LocalLinearMixture
 from sklearn_nullspace._penalties import curvature_gram
-from sklearn_nullspace._search import run_anchored, search
+from sklearn_nullspace._search import refine, run_anchored, search
 from sklearn_nullspace._starts import WideTargets, initial_targets, perturbed_starts
 from sklearn_nullspace._threads import single_threaded_method
 from sklearn_nullspace._validation import (
@@ -52,6 +53,10 @@ MIXED_GROUP_ERROR = 0.25
 # Held-out errors within this fraction of the best count as equal when a
 # list of smoothing weights is chosen from (pick_smoothing).
 _SMOOTHING_TIE = 0.03
+# smoothing="auto": the weights it chooses from, and the one it keeps where
+# the held-out parts cannot choose (too few samples, or none predicted).
+AUTO_SMOOTHING = (1e-5, 1e-4, 1e-3, 1e-2)
+FALLBACK_SMOOTHING = 1e-4
 
 
 def _relative_error(U, V):
@@ -138,7 +143,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         the fit is a continuation from the direct fit, ``mu = 1, 10^-0.5,
         ...`` down to ``anchor``, and ``init``, ``n_restarts`` and
         ``smoothing`` are unused.
-    smoothing : float, default=1e-4
+    smoothing : float, list of float or "auto", default="auto"
         Weight of a curvature penalty that refines the kept fit of the
         parametric model. The penalty is the summed squared second
         derivatives of ``v`` at the training states, normalised so that a
@@ -149,19 +154,26 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         penalty chooses the smoothest ``v`` there. 0 turns it off; larger
         values bias well-determined fits, and where the nullspace has two or
         more dimensions they let ``v`` shrink into a subspace of it (see
-        ``anchor``). No effect with ``model="local_linear"``. A list of
-        weights chooses one of them: step 1 is refitted with each without
-        each of ``smoothing_cv`` contiguous parts of every group's samples
-        (mostly whole trajectories, when the samples are stored trajectory
-        after trajectory), scored (:meth:`score`, no ground truth) on that
-        part, and the smallest weight whose mean held-out error ``1 -
-        score`` is within 3 % of the best is kept; this costs
-        ``smoothing_cv`` extra fits per weight. It needs enough trajectories
-        per group that the held-out ones pass among the others (fit warns
-        when no weight predicts them). No single weight suits every plant
-        (``docs/settings.md``).
+        ``anchor``). No single weight suits every plant
+        (``docs/settings.md``), so by default the data choose. A list of
+        weights chooses one of them by held-out E1: the search runs once,
+        its fit is refined with each weight, and each refinement is scored
+        (:meth:`score`, no ground truth) on each of ``smoothing_cv``
+        contiguous parts of every group's samples (mostly whole
+        trajectories, when the samples are stored trajectory after
+        trajectory) as predicted by the fit without that part, to first
+        order (one Gauss-Newton step); the smallest weight whose mean
+        held-out error ``1 - score`` is within 3 % of the best is kept. It
+        costs one refinement per weight. It needs enough trajectories per
+        group that the held-out ones pass among the others (fit warns when
+        no weight predicts them). ``"auto"`` is the list ``1e-5, 1e-4,
+        1e-3, 1e-2``, and 1e-4 without a warning where a group has fewer
+        than ``2 * smoothing_cv`` samples or no weight predicts the
+        held-out parts. No effect with ``model="local_linear"`` or
+        ``anchor > 0``.
     smoothing_cv : int, default=5
-        Number of contiguous parts per group when ``smoothing`` is a list.
+        Number of contiguous parts per group when ``smoothing`` is a list or
+        ``"auto"``.
     max_iter : int, default=300
         Maximum number of LM iterations per start.
     tol : float, default=1e-10
@@ -193,8 +205,8 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         The smoothing weight of the fit (``smoothing``, or the one chosen
         from the list).
     smoothing_scores_ : ndarray of shape (n_weights, smoothing_cv)
-        With a list of weights: the held-out score of each weight (rows, in
-        the order given) on each part (columns).
+        With a list of weights (or ``"auto"``'s): the held-out score of each
+        weight (rows, in the order given) on each part (columns).
     n_iter_ : ndarray of shape (n_groups,)
         LM iterations of the kept start (summed over local models).
     converged_ : ndarray of shape (n_groups,)
@@ -242,7 +254,11 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         "n_restarts": [Interval(numbers.Integral, 0, None, closed="left")],
         "alpha": [Interval(numbers.Real, 0, None, closed="left")],
         "anchor": [Interval(numbers.Real, 0, None, closed="left")],
-        "smoothing": [Interval(numbers.Real, 0, None, closed="left"), "array-like"],
+        "smoothing": [
+            Interval(numbers.Real, 0, None, closed="left"),
+            StrOptions({"auto"}),
+            "array-like",
+        ],
         "smoothing_cv": [Interval(numbers.Integral, 2, None, closed="left")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
         "tol": [Interval(numbers.Real, 0, None, closed="left")],
@@ -261,7 +277,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         n_restarts=4,
         alpha=0.0,
         anchor=0.0,
-        smoothing=1e-4,
+        smoothing="auto",
         smoothing_cv=5,
         max_iter=300,
         tol=1e-10,
@@ -310,11 +326,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         groups = check_groups(groups, len(X))
         self.groups_ = np.unique(groups)
         w = _check_weights(sample_weight, X, groups, self.groups_)
-        if isinstance(self.smoothing, numbers.Real):
-            self.smoothing_ = float(self.smoothing)
+        grid, folds = self._smoothing_grid(groups)
+        if grid is None:
             self.__dict__.pop("smoothing_scores_", None)  # of an earlier fit
-        else:
-            self._choose_smoothing(X, U, groups, w)
         rng = check_random_state(self.random_state)
         basis_seed = rng.randint(np.iinfo(np.int32).max)
 
@@ -328,7 +342,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             targets = [Ug] if self.anchor > 0 else initial_targets(Xg, Ug, self.init)
             wide = WideTargets(Xg, Ug) if self.init in ("auto", "differences") else None
             if self.model == "parametric":
-                smoothing = 0.0 if self.anchor > 0 else self.smoothing_
+                # With a list, each weight is set before its refinement.
+                unset = self.anchor > 0 or grid is not None
+                smoothing = 0.0 if unset else self.smoothing_
                 locals_[label], problem = _parametric_problem(
                     self.basis, label, Xg, Ug, wg, basis_seed, self.alpha, smoothing
                 )
@@ -364,12 +380,31 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
             for sub, targets, _, _ in problems:
                 base = [sub.least_squares(T) for T in targets]
                 starts.append((base, perturbed_starts(base, self.n_restarts, rng)))
-            results = search(subs, starts, [p[2] for p in problems], **fit_kw)
+            escapes = [p[2] for p in problems]
+            results = search(subs, starts, escapes, refined=grid is None, **fit_kw)
+            if grid is not None:
+                results = self._choose_smoothing(
+                    grid, folds, problems, results, U, groups, w
+                )
         self._store(X, U, groups, w, problems, results, locals_)
         return self
 
-    def _choose_smoothing(self, X, U, groups, w):
-        """Set ``smoothing_`` to the listed weight with the best held-out score."""
+    def _smoothing_grid(self, groups):
+        """The checked weights to choose from and the held-out folds.
+
+        ``(None, None)`` for a single weight, which is then ``smoothing_``.
+        """
+        if isinstance(self.smoothing, numbers.Real):
+            self.smoothing_ = float(self.smoothing)
+            return None, None
+        if isinstance(self.smoothing, str):  # "auto"
+            counts = np.unique(groups, return_counts=True)[1]
+            small = counts.min() < 2 * self.smoothing_cv
+            if self.model != "parametric" or self.anchor > 0 or small:
+                # Unused, or too few samples to hold any out: no choice.
+                self.smoothing_ = FALLBACK_SMOOTHING
+                return None, None
+            return np.array(AUTO_SMOOTHING), contiguous_folds(groups, self.smoothing_cv)
         grid = np.asarray(self.smoothing, dtype=np.float64)
         if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)):
             raise ValueError(
@@ -383,42 +418,77 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 "a list of smoothing weights needs model='parametric' and anchor=0, "
                 "where the weight is used."
             )
-        folds = contiguous_folds(groups, self.smoothing_cv)
+        return grid, contiguous_folds(groups, self.smoothing_cv)
+
+    def _choose_smoothing(self, grid, folds, problems, searched, U, groups, w):
+        """Refine the searched fits with each weight and keep the best one's.
+
+        Each weight's held-out score on each part of ``folds`` (held-out
+        rows, a contiguous part of every group) comes from
+        :meth:`E1Problem.held_out_outputs` (the refit without the part, to
+        first order); sets ``smoothing_`` and ``smoothing_scores_``
+        and returns the kept weight's fits.
+        """
+        position = np.empty(len(groups), dtype=int)  # row number in its group
+        for label in self.groups_:
+            rows = groups == label
+            position[rows] = np.arange(np.count_nonzero(rows))
+        parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
+        subs = [p[0] for p in problems]
         scores = np.empty((len(grid), len(folds)))
-        weighted = w is not None
+        fits = []
         for i, weight in enumerate(grid):
+            for sub in subs:
+                sub.set_smoothing(float(weight))
+            refined = refine(
+                subs, searched, parallel, max_iter=self.max_iter, tol=self.tol
+            )
+            fits.append(refined)
+            held_V = [np.empty((len(held), U.shape[1])) for held in folds]
+            for (sub, _, _, (label, _)), res, base in zip(
+                problems, refined, searched, strict=True
+            ):
+                in_group = [groups[held] == label for held in folds]
+                parts = [position[held[m]] for held, m in zip(folds, in_group)]  # noqa: B905
+                outputs = sub.held_out_outputs(res.coef, parts, res is not base)
+                for V, m, out in zip(held_V, in_group, outputs, strict=True):
+                    V[m] = out
             for j, held in enumerate(folds):
-                kept = np.setdiff1d(np.arange(len(X)), held)
-                fold = clone(self).set_params(smoothing=float(weight))
-                # The final fit reports its own convergence and groups.
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", ConvergenceWarning)
-                    warnings.simplefilter("ignore", UserWarning)
-                    fold.fit(
-                        X[kept],
-                        U[kept],
-                        groups[kept],
-                        sample_weight=w[kept] if weighted else None,
+                try:
+                    scores[i, j] = 1.0 - projection_error(
+                        U[held], held_V[j], sample_weight=None if w is None else w[held]
                     )
-                scores[i, j] = fold.score(
-                    X[held],
-                    U[held],
-                    groups[held],
-                    sample_weight=w[held] if weighted else None,
-                )
+                except ValueError:  # actions without variance: no score
+                    scores[i, j] = np.nan
         self.smoothing_scores_ = scores
-        best = pick_smoothing(grid, scores.mean(axis=1))
+        scored = ~np.isnan(scores).all(axis=0)
+        if not scored.any():
+            if isinstance(self.smoothing, str):
+                self.smoothing_ = FALLBACK_SMOOTHING
+                return fits[int(np.flatnonzero(grid == FALLBACK_SMOOTHING)[0])]
+            raise ValueError(
+                "no held-out part of the samples could be scored (their actions "
+                "do not vary); give a single smoothing weight."
+            )
+        mean = scores[:, scored].mean(axis=1)
+        best = pick_smoothing(grid, mean)
         self.smoothing_ = float(grid[best])
-        if scores[best].mean() < 0:
+        if mean[best] < 0 and isinstance(self.smoothing, str):
+            # "auto" where no weight predicts the held-out parts: they cannot
+            # choose, so the weight that suits most plants.
+            best = int(np.flatnonzero(grid == FALLBACK_SMOOTHING)[0])
+            self.smoothing_ = FALLBACK_SMOOTHING
+        elif mean[best] < 0:
             warnings.warn(
                 "no smoothing weight predicts the held-out parts better than "
-                f"their mean (best mean score {scores[best].mean():.3g}): they lie "
+                f"their mean (best mean score {mean[best]:.3g}): they lie "
                 "where the other trajectories do not reach, and the choice of "
                 f"{self.smoothing_:g} means little. Give more trajectories per "
                 "group, or a single weight.",
                 UserWarning,
                 stacklevel=3,
             )
+        return fits[best]
 
     def _store(self, X, U, groups, w, problems, results, locals_):
         n_groups = len(self.groups_)

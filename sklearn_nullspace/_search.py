@@ -34,7 +34,9 @@ _ESCAPE_GAIN = 1e-2
 _REFINE_MAX_SHRINK = 0.1
 
 
-def search(problems, starts, escapes, *, max_iter, tol, n_jobs=None, verbose=0):
+def search(
+    problems, starts, escapes, *, max_iter, tol, n_jobs=None, verbose=0, refined=True
+):
     """The whole multistart search: :func:`run_starts`, :func:`escape`, :func:`refine`.
 
     Parameters
@@ -54,6 +56,10 @@ def search(problems, starts, escapes, *, max_iter, tol, n_jobs=None, verbose=0):
         joblib workers.
     verbose : int, default=0
         joblib verbosity.
+    refined : bool, default=True
+        Whether to refine the kept fits; without, they can be refined with
+        several smoothing weights afterwards (the refinement is the only
+        stage that uses it).
 
     Returns
     -------
@@ -63,6 +69,8 @@ def search(problems, starts, escapes, *, max_iter, tol, n_jobs=None, verbose=0):
     parallel = Parallel(n_jobs=n_jobs, verbose=verbose)
     results = run_starts(problems, starts, parallel, max_iter=max_iter, tol=tol)
     results = escape(problems, escapes, results, parallel, max_iter=max_iter, tol=tol)
+    if not refined:
+        return results
     return refine(problems, results, parallel, max_iter=max_iter, tol=tol)
 
 

@@ -124,7 +124,7 @@ def test_smoothing_beats_none_on_planar_task_space():
     errors = {}
     for name, params in (
         ("none", {"smoothing": 0.0}),
-        ("default", {}),
+        ("default", {"smoothing": 1e-4}),
         ("strong", {"smoothing": 1e-3}),
     ):
         est = NullspaceComponentRegressor(
@@ -135,15 +135,60 @@ def test_smoothing_beats_none_on_planar_task_space():
     assert errors["strong"] < 0.2 * errors["none"]
 
 
+def _planar_xy_problem(smoothing):
+    """The E1 problem of one planar task space and its refined fit."""
+    from sklearn_nullspace import RBFFeatures
+    from sklearn_nullspace._nullspace import _parametric_problem
+    from sklearn_nullspace.datasets import make_planar_arm
+
+    data = make_planar_arm(task_spaces=("xy",), random_state=3001)
+    _, problem = _parametric_problem(
+        RBFFeatures(36), 0, data.X, data.U, None, 3001, 0.0, smoothing
+    )
+    fit = problem.run(problem.least_squares(data.U), 300, 1e-12)
+    return data, problem, problem.run(fit.coef, 300, 1e-12, refine=True)
+
+
+@pytest.mark.parametrize("smoothing", [0.0, 1e-3])
+def test_held_out_outputs_follow_the_refit_without_the_rows(smoothing):
+    # One Gauss-Newton step from the whole fit must land near the converged
+    # LM refit on the kept rows (same features, same penalty): on average
+    # over the quarters under half as far from it as the whole fit is. A
+    # wrong sign gives about 1.8, the refinement's penalty left out 2.2.
+    from sklearn_nullspace._lm import levenberg_marquardt_e1
+    from sklearn_nullspace._nullspace import contiguous_folds
+
+    data, problem, fit = _planar_xy_problem(smoothing)
+    refined = smoothing > 0
+    penalty = problem.refine_penalty if refined else problem.penalty
+    Q = problem.basis.Q
+    folds = contiguous_folds(np.zeros(len(Q)), 4)
+    approx = problem.held_out_outputs(fit.coef, folds, refined)
+    ratios = []
+    for held, out in zip(folds, approx, strict=True):
+        kept = np.setdiff1d(np.arange(len(Q)), held)
+        refit = levenberg_marquardt_e1(
+            Q[kept],
+            data.U[kept],
+            fit.coef,
+            penalty=penalty,
+            eps2=problem.eps2,
+            max_iter=500,
+            tol=1e-14,
+        )
+        exact = Q[held] @ refit.coef.T
+        moved = np.linalg.norm(exact - Q[held] @ fit.coef.T)
+        ratios.append(np.linalg.norm(out - exact) / moved)
+    assert np.mean(ratios) < 0.5
+
+
 def test_a_list_of_smoothing_weights_picks_by_held_out_e1():
     # The task space above: held-out E1 on contiguous thirds prefers 1e-3,
     # the weight that the truth prefers too (E_ns 5x lower than without),
     # and the final fit is the plain fit at that weight.
-    from sklearn.base import clone
-
     from sklearn_nullspace import RBFFeatures
-    from sklearn_nullspace._nullspace import contiguous_folds
     from sklearn_nullspace.datasets import make_planar_arm
+    from sklearn_nullspace.metrics import projection_error
 
     data = make_planar_arm(task_spaces=("xy",), random_state=3001)
     est = NullspaceComponentRegressor(
@@ -153,12 +198,12 @@ def test_a_list_of_smoothing_weights_picks_by_held_out_e1():
         random_state=3001,
     ).fit(data.X, data.U)
     assert est.smoothing_ == 1e-3 and est.smoothing_scores_.shape == (2, 3)
-    # the scores are those of the folds, refitted by hand
-    held = contiguous_folds(np.zeros(len(data.X)), 3)[1]
-    kept = np.setdiff1d(np.arange(len(data.X)), held)
-    fold = clone(est).set_params(smoothing=0.0).fit(data.X[kept], data.U[kept])
-    assert est.smoothing_scores_[0, 1] == fold.score(data.X[held], data.U[held])
     chosen = est.predict(data.X)
+    # every score is 1 - E1 of the held-out third, well below the fit's own
+    # (training) E1 on it: the parts are held out
+    assert (est.smoothing_scores_ < 1).all()
+    train = 1 - projection_error(data.U[:533], chosen[:533])
+    assert est.smoothing_scores_[1, 0] < train
     est.set_params(smoothing=1e-3).fit(data.X, data.U)  # the plain fit
     assert np.array_equal(est.predict(data.X), chosen)
     assert not hasattr(est, "smoothing_scores_")
@@ -186,6 +231,50 @@ def test_a_smoothing_list_warns_where_no_weight_predicts_the_held_out_parts():
     with pytest.warns(UserWarning, match="no smoothing weight predicts"):
         est.fit(toy.X, toy.U)
     assert (est.smoothing_scores_.mean(axis=1) < 0).all()
+
+
+def test_auto_smoothing_is_its_list_and_falls_back_quietly():
+    import warnings
+
+    from sklearn_nullspace import RBFFeatures
+    from sklearn_nullspace._nullspace import AUTO_SMOOTHING
+    from sklearn_nullspace.datasets import make_planar_arm, make_toy
+
+    data = make_planar_arm(task_spaces=("xy",), n_trajectories=12, random_state=3)
+    fits = [
+        NullspaceComponentRegressor(
+            RBFFeatures(16), smoothing=smoothing, random_state=3
+        ).fit(data.X, data.U)
+        for smoothing in ("auto", list(AUTO_SMOOTHING))
+    ]
+    assert fits[0].smoothing_ == fits[1].smoothing_
+    assert np.array_equal(fits[0].smoothing_scores_, fits[1].smoothing_scores_)
+    # where the held-out parts cannot choose, 1e-4 and no warning: too few
+    # samples to hold out, or none that the others predict (the toy above)
+    toy = make_toy(
+        policy="sinusoidal",
+        n_constraints=1,
+        n_trajectories=4,
+        n_steps=20,
+        random_state=0,
+    )
+    cases = [(toy.X[:9], toy.U[:9], 10), (toy.X, toy.U, 2)]
+    for X, U, folds in cases:
+        est = NullspaceComponentRegressor(
+            RBFFeatures(4), smoothing_cv=folds, random_state=0
+        )
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", "no smoothing weight")
+            est.fit(X, U)
+        plain = NullspaceComponentRegressor(
+            RBFFeatures(4), smoothing=1e-4, random_state=0
+        ).fit(X, U)
+        assert est.smoothing_ == 1e-4
+        assert np.array_equal(est.predict(X), plain.predict(X))
+    assert (est.smoothing_scores_.mean(axis=1) < 0).all()  # the second case
+    # unused by the local models: no choice, no error
+    local = NullspaceComponentRegressor(model="local_linear", sigma2=0.5)
+    assert local.fit(toy.X, toy.U).smoothing_ == 1e-4
 
 
 def test_pick_smoothing_keeps_the_smallest_near_best_weight():

@@ -2,9 +2,11 @@
 
 Run from the repository's root, ``python tests/data/make_stored_predictions.py``.
 The stored file was written at commit 5888fe1, before step 1 was split into
-modules; ``tests/test_stored_predictions.py`` compares today's predictions
-with it. Rerun this script only when a change is meant to alter the
-arithmetic, and say so in the commit.
+modules, and rewritten when step 1's default ``smoothing`` became
+``"auto"`` (a weight chosen by held-out E1, not a fixed 1e-4);
+``tests/test_stored_predictions.py`` compares today's predictions with it.
+Rerun this script only when a change is meant to alter the arithmetic, and
+say so in the commit.
 
 Each case has a well-separated optimum (training E1 1e-16 to 2e-3), so that
 round-off cannot move the fit to another minimum; every fit runs with one
