@@ -449,7 +449,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 problems, refined, searched, strict=True
             ):
                 in_group = [groups[held] == label for held in folds]
-                parts = [position[held[m]] for held, m in zip(folds, in_group)]  # noqa: B905
+                parts = [
+                    position[held[m]] for held, m in zip(folds, in_group, strict=True)
+                ]
                 outputs = sub.held_out_outputs(res.coef, parts, res is not base)
                 for V, m, out in zip(held_V, in_group, outputs, strict=True):
                     V[m] = out

@@ -55,8 +55,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         whose ridge is chosen by holding out one task space at a time (the
         policy learnt without a task space must predict that task space's
         nullspace motion), seeded with the step-1 estimator's
-        ``random_state`` when that is an int, so that a seeded step 1 makes
-        the whole fit repeatable. A policy whose ``fit`` takes ``groups``
+        ``random_state`` when that is an int (also through a
+        ``FrozenEstimator``), so that a seeded step 1 makes the whole fit
+        repeatable. A policy whose ``fit`` takes ``groups``
         (or a ``Pipeline`` ending in one) is given the task-space labels.
     policy_alphas : sequence of float or None, default=None
         Deprecated: give ``policy=ConstraintConsistentPolicyCV(alphas=...)``
@@ -260,7 +261,12 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
             return clone(self.policy)
         if self.policy_alphas is not None:
             return ConstraintConsistentPolicy()
-        seed = self._make_nullspace().get_params().get("random_state")
+        nullspace = self._make_nullspace()
+        # A wrapped step 1 (FrozenEstimator) hides its parameters but not
+        # its attributes.
+        seed = nullspace.get_params().get(
+            "random_state", getattr(nullspace, "random_state", None)
+        )
         seed = seed if isinstance(seed, numbers.Integral) else None
         return ConstraintConsistentPolicyCV(random_state=seed)
 

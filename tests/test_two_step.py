@@ -115,6 +115,23 @@ def test_same_seed_same_result_any_n_jobs(attractor_demos):
     np.testing.assert_array_equal(a, b)
 
 
+def test_a_frozen_step_one_seeds_the_default_step_two(attractor_demos):
+    # The default step 2's RBF centres come from k-means: unseeded, two fits
+    # of the same data differ. A FrozenEstimator's params hide the seed.
+    from sklearn.frozen import FrozenEstimator
+
+    d = attractor_demos
+    step1 = NullspaceComponentRegressor(
+        RBFFeatures(16), n_restarts=0, random_state=0
+    ).fit(d["X"], d["U"], d["groups"])
+    learners = [
+        TwoStepNullspaceLearner(FrozenEstimator(step1)).fit(d["X"], d["U"], d["groups"])
+        for _ in range(2)
+    ]
+    assert [lr.policy_.random_state for lr in learners] == [0, 0]
+    assert np.array_equal(learners[0].predict(d["X"]), learners[1].predict(d["X"]))
+
+
 def test_convergence_warning_on_iteration_limit(attractor_demos):
     from sklearn.exceptions import ConvergenceWarning
 
