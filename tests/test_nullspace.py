@@ -209,19 +209,25 @@ def test_a_list_of_smoothing_weights_picks_by_held_out_e1():
     assert not hasattr(est, "smoothing_scores_")
 
 
-def test_a_smoothing_list_warns_where_no_weight_predicts_the_held_out_parts():
-    # Two trajectories per held-out half: each half lies where the other
-    # does not reach, and every weight scores below the mean's 0.
-    from sklearn_nullspace import RBFFeatures
+def _four_trajectory_toy():
+    """Too few trajectories for held-out parts to be predicted by the rest."""
     from sklearn_nullspace.datasets import make_toy
 
-    toy = make_toy(
+    return make_toy(
         policy="sinusoidal",
         n_constraints=1,
         n_trajectories=4,
         n_steps=20,
         random_state=0,
     )
+
+
+def test_a_smoothing_list_warns_where_no_weight_predicts_the_held_out_parts():
+    # Two trajectories per held-out half: each half lies where the other
+    # does not reach, and every weight scores below the mean's 0.
+    from sklearn_nullspace import RBFFeatures
+
+    toy = _four_trajectory_toy()
     est = NullspaceComponentRegressor(
         RBFFeatures(16, random_state=0),
         smoothing=[0.0, 1e-2],
@@ -238,7 +244,7 @@ def test_auto_smoothing_is_its_list_and_falls_back_quietly():
 
     from sklearn_nullspace import RBFFeatures
     from sklearn_nullspace._nullspace import AUTO_SMOOTHING
-    from sklearn_nullspace.datasets import make_planar_arm, make_toy
+    from sklearn_nullspace.datasets import make_planar_arm
 
     data = make_planar_arm(task_spaces=("xy",), n_trajectories=12, random_state=3)
     fits = [
@@ -251,13 +257,7 @@ def test_auto_smoothing_is_its_list_and_falls_back_quietly():
     assert np.array_equal(fits[0].smoothing_scores_, fits[1].smoothing_scores_)
     # where the held-out parts cannot choose, 1e-4 and no warning: too few
     # samples to hold out, or none that the others predict (the toy above)
-    toy = make_toy(
-        policy="sinusoidal",
-        n_constraints=1,
-        n_trajectories=4,
-        n_steps=20,
-        random_state=0,
-    )
+    toy = _four_trajectory_toy()
     cases = [(toy.X[:9], toy.U[:9], 10), (toy.X, toy.U, 2)]
     for X, U, folds in cases:
         est = NullspaceComponentRegressor(
