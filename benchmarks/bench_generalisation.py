@@ -176,7 +176,7 @@ METHODS = (
     "step1_best",
     "oracle",
 )
-TWO_STEP = ("default", "constraint", "gcv", "loto")
+TWO_STEP = ("default", "fixed smoothing", "constraint", "gcv", "loto")
 #: trajectories x steps per task space (constraint for the toy)
 SIZES = {
     "toy": (40, 40),
@@ -518,20 +518,6 @@ def run_instance(family, instance, noise, seed, sizes):
             smoothing=1e-4, random_state=model_seed
         ).fit(X, U, groups=g)
     )
-    learner = TwoStepNullspaceLearner(
-        FrozenEstimator(fixed), ConstraintConsistentPolicyCV(random_state=model_seed)
-    )
-    _, seconds = _timed(lambda: learner.fit(X, U, g))
-    record(
-        "fixed smoothing",
-        learner.predict(test.X),
-        learner.predict(fresh.X),
-        t_fixed + seconds,
-        E_ns_heldout=nullspace_error(
-            test.ns, learner.predict_nullspace(test.X, test.groups)
-        ),
-        rel_alpha=float(learner.policy_.alpha_),
-    )
     for method in TWO_STEP:
         constraint = None
         if method == "constraint":
@@ -546,8 +532,11 @@ def run_instance(family, instance, noise, seed, sizes):
             )
         else:
             policy = ConstraintConsistentPolicyCV(random_state=model_seed)
+        own, t_own = (
+            (fixed, t_fixed) if method == "fixed smoothing" else (step1, t_step1)
+        )
         learner = TwoStepNullspaceLearner(
-            FrozenEstimator(step1), policy, constraint=constraint
+            FrozenEstimator(own), policy, constraint=constraint
         )
         _, seconds = _timed(lambda learner=learner: learner.fit(X, U, g))
         fallbacks = getattr(learner, "constraint_fallback_", None)
@@ -555,7 +544,7 @@ def run_instance(family, instance, noise, seed, sizes):
             method,
             learner.predict(test.X),
             learner.predict(fresh.X),
-            t_step1 + seconds,
+            t_own + seconds,
             E_ns_heldout=nullspace_error(
                 test.ns, learner.predict_nullspace(test.X, test.groups)
             ),

@@ -271,7 +271,7 @@ def test_bench_generalisation_smoke(tmp_path):
     assert set(rows.method) == set(bench.METHODS)
     metrics = ["nUPE_heldout", "nCPE_heldout", "nUPE_fresh", "nCPE_fresh"]
     assert np.isfinite(rows[metrics + ["fit_seconds"]]).all().all()
-    is_two_step = rows.method.isin(bench.TWO_STEP + ("fixed smoothing",))
+    is_two_step = rows.method.isin(bench.TWO_STEP)
     assert np.isfinite(rows[is_two_step].E_ns_heldout).all()
     assert rows[~is_two_step].E_ns_heldout.isna().all()
     # each instance's drawn parameters are recorded
