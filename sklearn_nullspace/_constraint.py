@@ -67,6 +67,10 @@ _BIWEIGHT_CUTOFF = 7.0
 _ROBUST_ROUNDS = 3
 # Fewest samples of the joint fits that choose the number of constraints.
 _SCAN_SAMPLES = 1000
+# RBFs of their per-group policy model, and of the default ``basis``: the
+# jumps are orders of magnitude, so a richer ``basis`` serves only the fit of
+# the chosen size.
+_DEFAULT_RBFS = 30
 
 
 def _row_space(A):
@@ -205,7 +209,13 @@ class TaskConstraintEstimator(BaseEstimator):
         the motion's energy to the noise's otherwise (``docs/constraints.md``).
     basis : transformer or None, default=None
         Features ``f(x)`` of the per-group policy model of the joint fit
-        (only with ``actions``); None means ``RBFFeatures(30)``.
+        (only with ``actions``); None means ``RBFFeatures(30)``. The model's
+        misfit of the policy tilts the learnt rows, so give a richer basis
+        for a policy that 30 RBFs fit poorly (many joints, a cusp) when each
+        group has many trajectories; with few, many features absorb the
+        task motion instead (``docs/constraints.md``). The scan of
+        ``n_constraints="auto"`` always uses ``RBFFeatures(30)``: it needs
+        only the jumps.
     state_basis : transformer or None, default=None
         Features ``psi(x)`` of ``Lambda(x)`` for ``model="state_dependent"``;
         None means ``RBFFeatures(5)``: few, wide features, since a
@@ -419,13 +429,9 @@ class TaskConstraintEstimator(BaseEstimator):
         else:
             state_basis, psi = None, np.ones((len(Xg), 1))
         model = _ConstraintModel(Phi, psi)
-        F = None
-        if U is not None:
-            basis = clone(self.basis if self.basis is not None else RBFFeatures(30))
-            if "random_state" in basis.get_params():
-                basis.set_params(random_state=seed)
-            F = basis.fit(Xg).transform(Xg)
-        fitter = _GroupFit(model, Yg, None if U is None else U[rows], F, wg, self)
+        Ug = None if U is None else U[rows]
+        F = None if U is None else _policy_features(self.basis, Xg, seed)
+        fitter = _GroupFit(model, Yg, Ug, F, wg, self)
         c_max = min(r, d - 1)
         if c_max == 0:
             # One coordinate (or no candidate row): a row would remove all of
@@ -450,9 +456,12 @@ class TaskConstraintEstimator(BaseEstimator):
             # _SCAN_SAMPLES): the jumps are orders of magnitude.
             scan = fitter
             if U is not None:
+                if self.basis is not None:
+                    F_scan = _policy_features(None, Xg, seed)
+                    scan = _GroupFit(model, Yg, Ug, F_scan, wg, self)
                 n_scan = max(_SCAN_SAMPLES, len(Xg) // 4)
                 if n_scan < len(Xg):
-                    scan = fitter.subset(
+                    scan = scan.subset(
                         np.sort(rng.choice(len(Xg), n_scan, replace=False))
                     )
             scan_loss = "squared" if U is not None else self.loss
@@ -572,6 +581,14 @@ class TaskConstraintEstimator(BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.target_tags.required = True
         return tags
+
+
+def _policy_features(basis, X, seed):
+    """Features of the joint fit's per-group policy model (None: the default)."""
+    basis = clone(basis if basis is not None else RBFFeatures(_DEFAULT_RBFS))
+    if "random_state" in basis.get_params():
+        basis.set_params(random_state=seed)
+    return basis.fit(X).transform(X)
 
 
 class _GroupFit:

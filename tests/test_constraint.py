@@ -246,6 +246,28 @@ def test_auto_refits_the_chosen_size_with_the_loss():
     assert subspace_error(d["N"], N["auto", "robust"]) < 1e-3
 
 
+def test_auto_scans_with_the_default_basis_and_fits_with_the_given_one(tilted):
+    # The scan needs only the jumps: a given (richer or exact) basis must not
+    # change them, only the final fit of the chosen size.
+    y = tilted.ns + 0.05 * tilted.ts
+    fits = [
+        TaskConstraintEstimator(
+            tilted.plant.jacobian, basis=basis, random_state=0
+        ).fit(tilted.X, y, groups=tilted.groups, actions=tilted.U)
+        for basis in (None, RBFFeatures(30, random_state=0), LinearFeatures())
+    ]
+    for est in fits[1:]:
+        for r, r0 in zip(est.constraint_ratios_, fits[0].constraint_ratios_):
+            assert_array_equal(r, r0)
+        assert_array_equal(est.n_constraints_, [3, 3])
+    # the linear policy is modelled exactly by LinearFeatures alone
+    errors = [
+        subspace_error(tilted.N, est.predict_projection(tilted.X, tilted.groups))
+        for est in fits
+    ]
+    assert errors[2] < 1e-4 < errors[0]
+
+
 # ---------------------------------------------------------- (3) invariances
 def test_scaling_candidate_rows_does_not_change_projections(tilted):
     scale = [1e-3, 1.0, 30.0, 0.1, 5.0, 100.0]
