@@ -196,6 +196,12 @@ ALPHA = 0.015  # policy gain: see the module docstring
 # development data set of that policy (module docstring).
 ANCHORS = {2.0: 0.0001, 1.8: 0.001, 1.5: 0.001}
 STEP1_RBFS = 50
+# RBFs of the learnt constraint's joint fit (TaskConstraintEstimator(basis=)):
+# its per-group policy model's misfit tilts the learnt rows, and the default
+# 30 RBFs misfit the p = 1.5 policy (a cusp at q = 0) enough to leave mean
+# subspace errors of 1.1e-3 to 2.6e-3; 225 trajectories per task space carry
+# 100 without absorbing task motion.
+CONSTRAINT_RBFS = 100
 
 # Towell, Howard & Vijayakumar, IROS 2010, Table VI (E_ns; mean ± s.d. over
 # 20 trials), copied from the paper.
@@ -392,7 +398,11 @@ def evaluate_trial(
         constrained = TwoStepNullspaceLearner(
             FrozenEstimator(step1),
             clone(learner.policy),
-            constraint=TaskConstraintEstimator(data.plant.jacobian, random_state=seed),
+            constraint=TaskConstraintEstimator(
+                data.plant.jacobian,
+                basis=RBFFeatures(CONSTRAINT_RBFS),
+                random_state=seed,
+            ),
         ).fit(X, U, groups)
         extra = time.perf_counter() - start
     ns_given = constrained.decompose(Xt, data.U[test], gt)[1]
@@ -489,6 +499,8 @@ def _constraint_lines(rows, policies):
         "",
         "## Learnt constraints (Jacobian rows as candidates)",
         "",
+        f"`TaskConstraintEstimator(plant.jacobian, basis=RBFFeatures("
+        f"{CONSTRAINT_RBFS}), random_state=seed)`, defaults otherwise. "
         "Subspace error `mean ||N_hat - N||_F^2` on the test trajectories, the "
         "number of rows `n_constraints='auto'` chose (the truth: 3 everywhere) and "
         "the groups that fell back to step 1's components.",
