@@ -120,10 +120,6 @@ METHOD_NAMES = {
 NOVEL_VARIANTS = ("novel", "novel_36")
 N_RBF = 100  # the paper's 100 k-means RBFs
 N_RBF_36 = 36  # our step-1 default (benchmarks/results/step1_robustness.md)
-# Step 1's smoothing weight of the committed tables: the library's default
-# until commit 4e78e62, which made it "auto" (chosen by held-out E1). The
-# tables keep 1e-4 until they are rerun with "auto" (50 trials, 17 min).
-STEP1_SMOOTHING = 1e-4
 
 # Towell, Howard & Vijayakumar, IROS 2010, Table III (step 1; mean ± s.d. over
 # 50 trials for each of the 3 constraints), copied from the paper.
@@ -192,7 +188,6 @@ def make_learner(seed, step1_rbfs=N_RBF, policy_rbfs=N_RBF):
     return TwoStepNullspaceLearner(
         NullspaceComponentRegressor(
             RBFFeatures(step1_rbfs),
-            smoothing=STEP1_SMOOTHING,
             n_jobs=1,
             random_state=seed,
         ),
@@ -936,12 +931,12 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         "deg, "
         "no noise. Trial seeds from master seed via `trial_seeds`.",
         f"- {METHOD_NAMES['novel']}: `TwoStepNullspaceLearner("
-        f"NullspaceComponentRegressor(RBFFeatures({n_rbf}), smoothing="
-        f"{STEP1_SMOOTHING:g}, random_state=seed), "
+        f"NullspaceComponentRegressor(RBFFeatures({n_rbf}), random_state=seed), "
         f"ConstraintConsistentPolicy(RBFFeatures({n_rbf}), random_state=seed))`, other "
         "parameters at their defaults (step 1: init "
         f"{step1.init!r}, {step1.n_restarts} perturbed restarts, max_iter "
-        f"{step1.max_iter}, lowest training E1 kept; step 2: ridge alpha "
+        f"{step1.max_iter}, smoothing {step1.smoothing!r} (the weight chosen by "
+        "held-out E1), lowest training E1 kept; step 2: ridge alpha "
         f"{policy.alpha!r}, chosen values: median {np.median(gcv_alphas):.2g}; "
         "the CV rows' relative ridge (`ConstraintConsistentPolicyCV.alpha_`): "
         f"median {np.median(cv_alphas):.2g}). k-means "
