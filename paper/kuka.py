@@ -199,9 +199,11 @@ STEP1_RBFS = 50
 # RBFs of the learnt constraint's joint fit (TaskConstraintEstimator(basis=)):
 # its per-group policy model's misfit tilts the learnt rows, and the default
 # 30 RBFs misfit the p = 1.5 policy (a cusp at q = 0) enough to leave mean
-# subspace errors of 1.1e-3 to 2.6e-3; 225 trajectories per task space carry
-# 100 without absorbing task motion.
+# subspace errors of 1.1e-3 to 2.6e-3; 225 training trajectories per task
+# space carry 100 without absorbing task motion. Its samples per task space
+# (max_samples): a cost bound, as the cost grows with samples x RBFs^2.
 CONSTRAINT_RBFS = 100
+CONSTRAINT_SAMPLES = 2000
 
 # Towell, Howard & Vijayakumar, IROS 2010, Table VI (E_ns; mean ± s.d. over
 # 20 trials), copied from the paper.
@@ -401,6 +403,7 @@ def evaluate_trial(
             constraint=TaskConstraintEstimator(
                 data.plant.jacobian,
                 basis=RBFFeatures(CONSTRAINT_RBFS),
+                max_samples=CONSTRAINT_SAMPLES,
                 random_state=seed,
             ),
         ).fit(X, U, groups)
@@ -500,7 +503,8 @@ def _constraint_lines(rows, policies):
         "## Learnt constraints (Jacobian rows as candidates)",
         "",
         f"`TaskConstraintEstimator(plant.jacobian, basis=RBFFeatures("
-        f"{CONSTRAINT_RBFS}), random_state=seed)`, defaults otherwise. "
+        f"{CONSTRAINT_RBFS}), max_samples={CONSTRAINT_SAMPLES}, "
+        "random_state=seed)`, defaults otherwise. "
         "Subspace error `mean ||N_hat - N||_F^2` on the test trajectories, the "
         "number of rows `n_constraints='auto'` chose (the truth: 3 everywhere) and "
         "the groups that fell back to step 1's components.",
