@@ -257,7 +257,8 @@ def test_auto_scans_with_the_default_basis_and_fits_with_the_given_one(tilted):
         for basis in (None, RBFFeatures(30, random_state=0), LinearFeatures())
     ]
     for est in fits[1:]:
-        for r, r0 in zip(est.constraint_ratios_, fits[0].constraint_ratios_):
+        ratios = zip(est.constraint_ratios_, fits[0].constraint_ratios_, strict=True)
+        for r, r0 in ratios:
             assert_array_equal(r, r0)
         assert_array_equal(est.n_constraints_, [3, 3])
     # the linear policy is modelled exactly by LinearFeatures alone
