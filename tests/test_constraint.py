@@ -251,9 +251,9 @@ def test_auto_scans_with_the_default_basis_and_fits_with_the_given_one(tilted):
     # change them, only the final fit of the chosen size.
     y = tilted.ns + 0.05 * tilted.ts
     fits = [
-        TaskConstraintEstimator(
-            tilted.plant.jacobian, basis=basis, random_state=0
-        ).fit(tilted.X, y, groups=tilted.groups, actions=tilted.U)
+        TaskConstraintEstimator(tilted.plant.jacobian, basis=basis, random_state=0).fit(
+            tilted.X, y, groups=tilted.groups, actions=tilted.U
+        )
         for basis in (None, RBFFeatures(30, random_state=0), LinearFeatures())
     ]
     for est in fits[1:]:
