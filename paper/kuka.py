@@ -537,8 +537,8 @@ def _constraint_lines(rows, policies):
         paper = PAPER_TABLE_VII.get(p, {}).get("novel", {}).get("nCPE")
         if p in (2.0, 1.8) and paper:
             lines.append(
-                f"- p={p}: nCPE {learnt_ncpe:.4f} at or below the paper's "
-                f"{paper[0]:.3f}, nUPE {learnt_nupe:.4f} at most 0.5: "
+                f"- p={p}: nCPE {learnt_ncpe:.3g} at or below the paper's "
+                f"{paper[0]:.3f}, nUPE {learnt_nupe:.3g} at most 0.5: "
                 f"{mark(learnt_ncpe <= paper[0] and learnt_nupe <= 0.5)}"
             )
         elif "true_projections" in {r["method"] for r in rows}:
