@@ -187,9 +187,7 @@ def make_learner(seed, step1_rbfs=N_RBF, policy_rbfs=N_RBF):
     """
     return TwoStepNullspaceLearner(
         NullspaceComponentRegressor(
-            RBFFeatures(step1_rbfs),
-            n_jobs=1,
-            random_state=seed,
+            RBFFeatures(step1_rbfs), n_jobs=1, random_state=seed
         ),
         ConstraintConsistentPolicy(RBFFeatures(policy_rbfs), random_state=seed),
     )

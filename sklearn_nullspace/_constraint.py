@@ -420,12 +420,8 @@ class TaskConstraintEstimator(BaseEstimator):
         Phi = Phi / scale[None, :, None]
         r, d = Phi.shape[1:]
         if self.model == "state_dependent":
-            state_basis = clone(
-                self.state_basis if self.state_basis is not None else RBFFeatures(5)
-            )
-            if "random_state" in state_basis.get_params():
-                state_basis.set_params(random_state=seed)
-            psi = state_basis.fit(Xg).transform(Xg)
+            state_basis = _fitted_basis(self.state_basis, RBFFeatures(5), Xg, seed)
+            psi = state_basis.transform(Xg)
         else:
             state_basis, psi = None, np.ones((len(Xg), 1))
         model = _ConstraintModel(Phi, psi)
@@ -583,12 +579,17 @@ class TaskConstraintEstimator(BaseEstimator):
         return tags
 
 
-def _policy_features(basis, X, seed):
-    """Features of the joint fit's per-group policy model (None: the default)."""
-    basis = clone(basis if basis is not None else RBFFeatures(_DEFAULT_RBFS))
+def _fitted_basis(basis, default, X, seed):
+    """``basis`` (None: ``default``), cloned, given the group's seed, fitted."""
+    basis = clone(basis if basis is not None else default)
     if "random_state" in basis.get_params():
         basis.set_params(random_state=seed)
-    return basis.fit(X).transform(X)
+    return basis.fit(X)
+
+
+def _policy_features(basis, X, seed):
+    """Features of the joint fit's per-group policy model (None: the default)."""
+    return _fitted_basis(basis, RBFFeatures(_DEFAULT_RBFS), X, seed).transform(X)
 
 
 class _GroupFit:
