@@ -458,6 +458,23 @@ def test_two_step_learns_the_projections_and_a_better_policy(kuka):
     assert cpe < 1e-2 and cpe_plain > 5 * cpe
 
 
+def test_a_rich_policy_model_needs_many_samples(kuka):
+    # 400 samples per task space: 100 RBFs per group follow the task motion
+    # and tilt the rows (docs/constraints.md); the default 30 do not.
+    train, test, learnt, _ = kuka
+    rich = TaskConstraintEstimator(
+        train.plant.jacobian, n_constraints=3, basis=RBFFeatures(100), random_state=0
+    ).fit(
+        train.X,
+        learnt.nullspace_.predict(train.X, train.groups),
+        groups=train.groups,
+        actions=train.U,
+    )
+    e_default = subspace_error(test.N, learnt.predict_projection(test.X, test.groups))
+    e_rich = subspace_error(test.N, rich.predict_projection(test.X, test.groups))
+    assert e_default < 1e-3 and e_rich > 10 * e_default
+
+
 def test_two_step_decompose_and_nullspace_use_the_learnt_projections(kuka):
     _, test, learnt, _ = kuka
     N_hat = learnt.predict_projection(test.X, test.groups)
