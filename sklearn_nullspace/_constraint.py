@@ -116,7 +116,7 @@ class _ConstraintModel:
         return Py, s, N, jac.reshape(n, -1, d).transpose(0, 2, 1)
 
 
-def _levenberg_marquardt(evaluate, params, max_iter, tol, retract=None):
+def _levenberg_marquardt(evaluate, params, max_iter, tol, retract=None, mu=1e-3):
     """Minimise ``evaluate(params) -> (f, g, H)`` by damped Gauss-Newton.
 
     ``evaluate(params, value_only=True)`` returns ``f`` alone. ``retract``,
@@ -124,10 +124,13 @@ def _levenberg_marquardt(evaluate, params, max_iter, tol, retract=None):
     the constraint's objective depends only on the row space, so without it
     the steps can drift along the rows' scale until some rows dwarf the
     others and the projector loses them to rounding (a spurious zero).
-    Returns the parameters, the final value and the iterations used.
+    ``mu`` is the initial damping, relative to the diagonal: a run that
+    resumes from another's answer passes that run's final damping, so that
+    it does not spend its first iterations re-learning that full steps work.
+    Returns the parameters, the final value, the iterations used and the
+    final damping.
     """
     f, g, H = evaluate(params)
-    mu = 1e-3
     for it in range(1, max_iter + 1):
         diag = np.diag(H).copy()
         diag[diag <= 0] = 1.0
@@ -143,7 +146,7 @@ def _levenberg_marquardt(evaluate, params, max_iter, tol, retract=None):
                     break
             mu *= 4.0
             if mu > 1e10:
-                return params, f, it
+                return params, f, it, mu
         decrease = f - f_trial
         params, mu = trial, max(mu / 3.0, 1e-10)
         if retract is not None:
@@ -155,8 +158,8 @@ def _levenberg_marquardt(evaluate, params, max_iter, tol, retract=None):
             # retraction undoes is no decrease (and would cycle).
             decrease = f_prev - f
         if decrease <= tol * f_trial:
-            return params, f, it
-    return params, f, max_iter
+            return params, f, it, mu
+    return params, f, max_iter, mu
 
 
 class TaskConstraintEstimator(BaseEstimator):
@@ -249,8 +252,10 @@ class TaskConstraintEstimator(BaseEstimator):
         Rows of each group's constraint.
     constraint_ratios_ : list of ndarray
         Per group, the objective's jump at each size ``c = 1 ..`` (see
-        ``n_constraints``); how clear the choice was. Empty when
-        ``n_constraints`` is an int.
+        ``n_constraints``); how clear the choice was. With ``actions`` the
+        scan stops once the larger sizes' jumps, which multiply to a known
+        bound, cannot beat the largest one so far: the array then ends at
+        that size. Empty when ``n_constraints`` is an int.
     thetas_ : list of ndarray of shape (K, c, r)
         Per group, the fitted ``Theta`` acting on the scaled candidate rows.
     row_scales_ : list of ndarray of shape (r,)
@@ -461,8 +466,7 @@ class TaskConstraintEstimator(BaseEstimator):
                         np.sort(rng.choice(len(Xg), n_scan, replace=False))
                     )
             scan_loss = "squared" if U is not None else self.loss
-            fits = {c: scan.fit(c, scan_loss) for c in sizes}
-            ratios = scan.ratios({c: f[1] for c, f in fits.items()}, c_max)
+            fits, ratios = scan.scan(c_max, scan_loss, self.gap)
             best = int(np.argmax(ratios))
             c = best + 1 if ratios[best] >= self.gap else 0
             if c and (scan is not fitter or scan_loss != self.loss):
@@ -638,12 +642,18 @@ class _GroupFit:
             # Weights from the (direction-based) start, so that the first
             # round is not pulled towards the outliers.
             weights = self._robust(self.model.derivative(theta0, self.Y)[0])
+        mu = 1e-3
         for round_ in range(rounds):
+            # Each round resumes from the last one's answer and damping.
             if self.U is None:
-                theta, value, n_iter = self._fit_nullspace(theta, theta0, weights)
+                theta, value, n_iter, mu = self._fit_nullspace(
+                    theta, theta0, weights, mu
+                )
                 resid = self.model.derivative(theta, self.Y)[0]
             else:
-                theta, W, value, n_iter = self._fit_joint(theta, theta0, W, weights)
+                theta, W, value, n_iter, mu = self._fit_joint(
+                    theta, theta0, W, weights, mu
+                )
                 y = self.U - self.F @ W.T
                 resid = np.einsum("nij,nj->ni", self._projector(theta), y)
             if round_ < rounds - 1:
@@ -694,7 +704,7 @@ class _GroupFit:
             float(np.mean(np.diag(H_block))), np.finfo(float).tiny
         )
 
-    def _fit_nullspace(self, theta, theta0, weights):
+    def _fit_nullspace(self, theta, theta0, weights, mu):
         shape = theta.shape
         penalty = [0.0]
 
@@ -724,10 +734,10 @@ class _GroupFit:
             if shape[0] == 1
             else None
         )
-        params, value, n_iter = _levenberg_marquardt(
-            evaluate, theta.ravel(), self.est.max_iter, self.est.tol, retract
+        params, value, n_iter, mu = _levenberg_marquardt(
+            evaluate, theta.ravel(), self.est.max_iter, self.est.tol, retract, mu
         )
-        return params.reshape(shape), value, n_iter
+        return params.reshape(shape), value, n_iter, mu
 
     def _joint_value(self, theta):
         """Residual of the joint fit's policy model solved for fixed ``theta``."""
@@ -758,7 +768,7 @@ class _GroupFit:
         H[np.diag_indices_from(H)] += self._ridge(H)
         return np.linalg.lstsq(H, rhs.ravel(), rcond=None)[0].reshape(d, m)
 
-    def _fit_joint(self, theta, theta0, W, weights):
+    def _fit_joint(self, theta, theta0, W, weights, mu):
         shape = theta.shape
         n_theta = theta.size
         d, m = self.U.shape[1], self.F.shape[1]
@@ -814,31 +824,50 @@ class _GroupFit:
                 theta_p = self._normalise(p[:n_theta].reshape(shape))
                 return np.concatenate([theta_p.ravel(), p[n_theta:]])
 
-        params, value, n_iter = _levenberg_marquardt(
+        params, value, n_iter, mu = _levenberg_marquardt(
             evaluate,
             np.concatenate([theta.ravel(), W.ravel()]),
             self.est.max_iter,
             self.est.tol,
             retract,
+            mu,
         )
         theta = params[:n_theta].reshape(shape)
-        return theta, params[n_theta:].reshape(d, m), value, n_iter
+        return theta, params[n_theta:].reshape(d, m), value, n_iter, mu
 
-    def ratios(self, values, c_max):
-        """The objective's jump at each size ``c = 1 .. c_max``.
+    def scan(self, c_max, loss, gap):
+        """The fits of sizes ``1 .. c_max`` and the objective's jump at each.
 
-        Nullspace motions: ``E(c + 1) / E(c)``, the growth of the energy in
-        the row space with the next row (``E(d) = `` all of it). Actions:
-        ``R(c - 1) / R(c)``, the fall of the residual with this row
-        (``R(0) = `` the unconstrained fit's).
+        Nullspace motions: the jump at ``c`` is ``E(c + 1) / E(c)``, the
+        growth of the energy in the row space with the next row
+        (``E(c_max + 1) = `` all of it). Actions: ``R(c - 1) / R(c)``, the
+        fall of the residual with this row (``R(0) = `` the unconstrained
+        fit's). With actions the scan stops early: the residual falls with
+        the size (a larger row space removes more of every sample), so the
+        jumps above ``c`` multiply to ``R(c) / R(c_max)`` and none of them
+        exceeds that; once it is no more than the largest jump so far, or
+        less than ``gap``, no larger size can be chosen and none is fitted.
+        Those are the costly fits: their extra rows are poorly determined
+        and LM crawls along them. Returns ``({c: fit}, jumps)``, the jumps
+        of the sizes ``1 .. len(jumps)``.
         """
         tiny = np.finfo(float).tiny
         if self.U is None:
-            nxt = [values.get(c + 1, 1.0) for c in range(1, c_max + 1)]
-            return np.array(
-                [nxt[c - 1] / max(values[c], tiny) for c in range(1, c_max + 1)]
-            )
-        prev = [1.0] + [values[c] for c in range(1, c_max)]
-        return np.array(
-            [prev[c - 1] / max(values[c], tiny) for c in range(1, c_max + 1)]
-        )
+            fits = {c: self.fit(c, loss) for c in range(1, c_max + 1)}
+            nxt = [fits[c + 1][1] if c < c_max else 1.0 for c in range(1, c_max + 1)]
+            ratios = [nxt[c - 1] / max(fits[c][1], tiny) for c in range(1, c_max + 1)]
+            return fits, np.array(ratios)
+        # The largest size first: a bound on every jump after the current one.
+        fits = {c_max: self.fit(c_max, loss)}
+        last = max(fits[c_max][1], tiny)
+        ratios, prev = [], 1.0
+        for c in range(1, c_max + 1):
+            if c not in fits:
+                fits[c] = self.fit(c, loss)
+            value = max(fits[c][1], tiny)
+            ratios.append(prev / value)
+            prev = value
+            bound = value / last
+            if bound <= max(ratios) or bound < gap:
+                break
+        return fits, np.array(ratios)

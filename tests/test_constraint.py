@@ -224,6 +224,34 @@ def test_joint_fit_with_actions_survives_tilted_motions(tilted):
     assert np.all(joint.objective_ < 1e-3)
 
 
+def test_auto_stops_the_scan_once_no_larger_size_can_win(tilted):
+    # With actions, the jumps of the sizes after c multiply to R(c) / R(c_max):
+    # once that bound is below the best jump, the scan must stop, with the
+    # choice and the jumps of a scan over every size.
+    y = tilted.ns + 0.05 * tilted.ts
+    data = (tilted.X, y)
+    fit = dict(groups=tilted.groups, actions=tilted.U)
+    kwargs = dict(loss="squared", random_state=0)  # the scan's own loss
+    rows = tilted.plant.jacobian
+    auto = TaskConstraintEstimator(rows, **kwargs).fit(*data, **fit)
+    R = np.column_stack(
+        [
+            TaskConstraintEstimator(rows, n_constraints=c, **kwargs)
+            .fit(*data, **fit)
+            .objective_
+            for c in range(1, 7)
+        ]
+    )
+    jumps = np.column_stack([np.ones(len(R)), R[:, :-1]]) / R
+    assert_array_equal(auto.n_constraints_, [3, 3])
+    for g, ratios in enumerate(auto.constraint_ratios_):
+        k = len(ratios)
+        assert k < 6  # the sizes with poorly determined rows were skipped
+        assert_allclose(ratios, jumps[g, :k], rtol=1e-12)
+        assert np.argmax(jumps[g]) == 2
+        assert jumps[g, k:].max() <= R[g, k - 1] / R[g, -1] <= ratios.max()
+
+
 def test_auto_refits_the_chosen_size_with_the_loss():
     # The scan of the joint fits is least squares; the chosen size must be
     # refitted with the robust loss, also when the group is small enough for
