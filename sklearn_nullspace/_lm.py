@@ -27,6 +27,8 @@ basis. Directions with singular value below ``rcond * s_max`` carry no
 information on the training states and are dropped (the minimum-norm answer).
 """
 
+import functools
+
 import numpy as np
 from scipy.linalg.blas import dsymv, dsyrk
 from scipy.linalg.lapack import dpotrf, dpotrs
@@ -131,9 +133,22 @@ def packed_kron_gram(M_packed, F, weights=None, F_packed=None):
     if weights is not None:
         M_packed = M_packed * weights[:, None]
     products = M_packed.T @ F_packed
-    rows, cols = symmetric_index(d), symmetric_index(m)
-    gram = products[rows[:, None, :, None], cols[None, :, None, :]]
-    return gram.reshape(d * m, d * m)
+    return np.take(products, packed_kron_index(d, m))
+
+
+@functools.lru_cache(maxsize=16)
+def packed_kron_index(d, m):
+    """Flat positions in ``products`` (d(d+1)/2, m(m+1)/2) of the (d m, d m) gram.
+
+    Entry ``((i, a), (j, b))`` of ``sum_n kron(M_n, f_n f_n^T)`` is product
+    ``(pair(i, j), pair(a, b))``; made once per shape (LM asks every iteration).
+    """
+    index = (
+        symmetric_index(d)[:, None, :, None] * (m * (m + 1) // 2)
+        + symmetric_index(m)[None, :, None, :]
+    ).reshape(d * m, d * m)
+    index.setflags(write=False)
+    return index
 
 
 def symmetric_index(d):

@@ -57,7 +57,7 @@ from sklearn_nullspace._lm import (
     CHUNK_SIZE,
     khatri_rao_rows,
     pack_symmetric,
-    symmetric_index,
+    packed_kron_index,
     triangular_factor,
 )
 from sklearn_nullspace._local import (
@@ -334,10 +334,7 @@ def _local_factors(X, centers, weights, rows, chunk_size=CHUNK_SIZE):
         cross += terms.reshape(stop - start, -1).T @ W[start:stop]
     totals, n_effs = rows.sq @ W, rows.rank @ W
     # Entry ((i, a), (j, b)) of a gram is moment (pair(i, j), pair(a, b)).
-    entry = (
-        symmetric_index(d)[:, None, :, None] * len(ia)
-        + symmetric_index(m)[None, :, None, :]
-    ).reshape(d * m, d * m)
+    entry = packed_kron_index(d, m)
     factors = []
     for k, center in enumerate(centers):
         shift = np.eye(m)
