@@ -755,7 +755,29 @@ def target_lines(frame):
             + " | ".join(f"{'met' if ok else 'NOT met'}: {text}" for ok, text in cells)
             + " |"
         )
-    return lines
+    return lines + _constraint_target_lines(frame)
+
+
+def _constraint_target_lines(frame):
+    """The constraint issue's target: the 7-DOF family's median held-out nCPE
+    with learnt constraints at most 0.02 (no noise, as the targets above);
+    the noisy levels beside it."""
+    sub = frame[(frame.family == "lwr7") & (frame.method == "constraint")]
+    if sub.empty or 0 not in set(sub.noise):
+        return []
+    medians = sub.groupby("noise").nCPE_heldout.median()
+    clean = medians.loc[0]
+    others = ", ".join(
+        f"{_g(value)} at {100 * noise:g} % noise"
+        for noise, value in medians.items()
+        if noise != 0
+    )
+    return [
+        "",
+        "Learnt constraints (`constraint`), lwr7: median held-out nCPE at most "
+        f"0.02 without noise: {'met' if clean <= 0.02 else 'NOT met'}: "
+        f"{_g(clean)}" + (f" ({others})." if others else "."),
+    ]
 
 
 def write_figure(frame, path, *, stamp):
