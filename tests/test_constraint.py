@@ -222,6 +222,9 @@ def test_joint_fit_with_actions_survives_tilted_motions(tilted):
     assert e_y > 10 * e_joint
     # the joint objective is relative to the unconstrained fit's residual
     assert np.all(joint.objective_ < 1e-3)
+    # the last robust round resumes from the previous one's answer and
+    # damping: a few iterations (9-12 when its damping started afresh)
+    assert joint.n_iter_.max() <= 5
 
 
 def test_auto_stops_the_scan_once_no_larger_size_can_win(tilted):
