@@ -66,14 +66,11 @@ __all__ = ["TaskConstraintEstimator"]
 # normals towards the noise.
 _BIWEIGHT_CUTOFF = 7.0
 _ROBUST_ROUNDS = 3
-# Fewest samples of the joint fits that choose the number of constraints,
-# and their stall test: they need only the jumps, which are orders of
-# magnitude, and a fit with more rows than the data determine crawls (on
-# two KUKA trials this stopped 43 % of the scan's iterations and moved no
-# objective by more than 3e-4 of itself).
+# Fewest samples of the joint fits that choose the number of constraints.
+# (A stall test on them, to cut the iterations of sizes that crawl, was
+# tried and dropped: a stalled fit of c_max, far from converged, once made
+# the scan stop one size short, on a noisy planar arm.)
 _SCAN_SAMPLES = 1000
-_SCAN_STALL = 1e-3
-_STALL_WINDOW = 10
 # RBFs of their per-group policy model, and of the default ``basis``: the
 # jumps are orders of magnitude, so a richer ``basis`` serves only the fit of
 # the chosen size.
@@ -123,9 +120,7 @@ class _ConstraintModel:
         return Py, s, N, jac.reshape(n, -1, d).transpose(0, 2, 1)
 
 
-def _levenberg_marquardt(
-    evaluate, params, max_iter, tol, retract=None, mu=1e-3, stall=None
-):
+def _levenberg_marquardt(evaluate, params, max_iter, tol, retract=None, mu=1e-3):
     """Minimise ``evaluate(params) -> (f, g, H)`` by damped Gauss-Newton.
 
     ``evaluate(params, value_only=True)`` returns ``f`` alone. ``retract``,
@@ -136,13 +131,10 @@ def _levenberg_marquardt(
     ``mu`` is the initial damping, relative to the diagonal: a run that
     resumes from another's answer passes that run's final damping, so that
     it does not spend its first iterations re-learning that full steps work.
-    ``stall``, if given, also stops a run whose value fell by less than that
-    fraction over the last ``_STALL_WINDOW`` iterations.
     Returns the parameters, the final value, the iterations used and the
     final damping.
     """
     f, g, H = evaluate(params)
-    history = [f]
     for it in range(1, max_iter + 1):
         diag = np.diag(H).copy()
         diag[diag <= 0] = 1.0
@@ -171,11 +163,6 @@ def _levenberg_marquardt(
             decrease = f_prev - f
         if decrease <= tol * f_trial:
             return params, f, it, mu
-        history.append(f)
-        if stall is not None and len(history) > _STALL_WINDOW:
-            before = history[-_STALL_WINDOW - 1]
-            if before - f <= stall * before:
-                return params, f, it, mu
     return params, f, max_iter, mu
 
 
@@ -464,10 +451,9 @@ class TaskConstraintEstimator(BaseEstimator):
             )
         if self.n_constraints == "auto":
             # The joint fits of the scan are plain least squares (a third of
-            # the cost) and stop when they stall; the chosen size is refitted
-            # with the loss below. They also use at most a quarter of the
-            # samples (at least _SCAN_SAMPLES): the jumps are orders of
-            # magnitude.
+            # the cost); the chosen size is refitted with the loss below.
+            # They also use at most a quarter of the samples (at least
+            # _SCAN_SAMPLES): the jumps are orders of magnitude.
             scan = fitter
             if U is not None:
                 if self.basis is not None:
@@ -482,7 +468,7 @@ class TaskConstraintEstimator(BaseEstimator):
             fits, ratios = scan.scan(c_max, scan_loss, self.gap)
             best = int(np.argmax(ratios))
             c = best + 1 if ratios[best] >= self.gap else 0
-            if c and U is not None:
+            if c and (scan is not fitter or scan_loss != self.loss):
                 fits[c] = fitter.fit(c, self.loss)
         else:
             ratios, c = np.array([]), self.n_constraints
@@ -648,11 +634,8 @@ class _GroupFit:
         K = self.model.psi.shape[1]
         return np.broadcast_to(self.order[:, :c].T, (K, c, self.order.shape[0])).copy()
 
-    def fit(self, c, loss, stall=None):
-        """``(theta, objective relative to its scale, iterations)`` with ``c`` rows.
-
-        ``stall``: see ``_levenberg_marquardt``.
-        """
+    def fit(self, c, loss):
+        """``(theta, objective relative to its scale, iterations)`` with ``c`` rows."""
         if self.est.model == "selection":
             return self._fit_selection(c)
         theta0 = self._start(c)
@@ -668,12 +651,12 @@ class _GroupFit:
             # Each round resumes from the last one's answer and damping.
             if self.U is None:
                 theta, value, n_iter, mu = self._fit_nullspace(
-                    theta, theta0, weights, mu, stall
+                    theta, theta0, weights, mu
                 )
                 resid = self.model.derivative(theta, self.Y)[0]
             else:
                 theta, W, value, n_iter, mu = self._fit_joint(
-                    theta, theta0, W, weights, mu, stall
+                    theta, theta0, W, weights, mu
                 )
                 y = self.U - self.F @ W.T
                 resid = np.einsum("nij,nj->ni", self._projector(theta), y)
@@ -725,7 +708,7 @@ class _GroupFit:
             float(np.mean(np.diag(H_block))), np.finfo(float).tiny
         )
 
-    def _fit_nullspace(self, theta, theta0, weights, mu, stall):
+    def _fit_nullspace(self, theta, theta0, weights, mu):
         shape = theta.shape
         penalty = [0.0]
 
@@ -762,7 +745,6 @@ class _GroupFit:
             self.est.tol,
             retract,
             mu,
-            stall,
         )
         return params.reshape(shape), value, n_iter, mu
 
@@ -799,7 +781,7 @@ class _GroupFit:
             solution = np.linalg.lstsq(H, rhs.ravel(), rcond=None)[0]
         return solution.reshape(d, m)
 
-    def _fit_joint(self, theta, theta0, W, weights, mu, stall):
+    def _fit_joint(self, theta, theta0, W, weights, mu):
         shape = theta.shape
         n_theta = theta.size
         d, m = self.U.shape[1], self.F.shape[1]
@@ -862,7 +844,6 @@ class _GroupFit:
             self.est.tol,
             retract,
             mu,
-            stall,
         )
         theta = params[:n_theta].reshape(shape)
         return theta, params[n_theta:].reshape(d, m), value, n_iter, mu
@@ -890,12 +871,12 @@ class _GroupFit:
             ratios = [nxt[c - 1] / max(fits[c][1], tiny) for c in range(1, c_max + 1)]
             return fits, np.array(ratios)
         # The largest size first: a bound on every jump after the current one.
-        fits = {c_max: self.fit(c_max, loss, _SCAN_STALL)}
+        fits = {c_max: self.fit(c_max, loss)}
         last = max(fits[c_max][1], tiny)
         ratios, prev = [], 1.0
         for c in range(1, c_max + 1):
             if c not in fits:
-                fits[c] = self.fit(c, loss, _SCAN_STALL)
+                fits[c] = self.fit(c, loss)
             value = max(fits[c][1], tiny)
             ratios.append(prev / value)
             prev = value

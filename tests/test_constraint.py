@@ -250,8 +250,7 @@ def test_auto_stops_the_scan_once_no_larger_size_can_win(tilted):
     for g, ratios in enumerate(auto.constraint_ratios_):
         k = len(ratios)
         assert k < 6  # the sizes with poorly determined rows were skipped
-        # (the scan's fits stop when they stall, within 1e-3 of the objective)
-        assert_allclose(ratios, jumps[g, :k], rtol=1e-2)
+        assert_allclose(ratios, jumps[g, :k], rtol=1e-12)
         assert np.argmax(jumps[g]) == 2
         assert jumps[g, k:].max() <= R[g, k - 1] / R[g, -1] <= ratios.max()
 
