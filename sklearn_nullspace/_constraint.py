@@ -870,9 +870,12 @@ class _GroupFit:
             nxt = [fits[c + 1][1] if c < c_max else 1.0 for c in range(1, c_max + 1)]
             ratios = [nxt[c - 1] / max(fits[c][1], tiny) for c in range(1, c_max + 1)]
             return fits, np.array(ratios)
-        # The largest size first: a bound on every jump after the current one.
+        # The largest size first: a bound on every jump after the current one
+        # (only if its fit converged: too high a residual there would stop
+        # the scan short).
         fits = {c_max: self.fit(c_max, loss)}
         last = max(fits[c_max][1], tiny)
+        bounded = fits[c_max][2] < self.est.max_iter
         ratios, prev = [], 1.0
         for c in range(1, c_max + 1):
             if c not in fits:
@@ -881,6 +884,6 @@ class _GroupFit:
             ratios.append(prev / value)
             prev = value
             bound = value / last
-            if bound <= max(ratios) or bound < gap:
+            if bounded and (bound <= max(ratios) or bound < gap):
                 break
         return fits, np.array(ratios)
