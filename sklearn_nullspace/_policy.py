@@ -85,6 +85,9 @@ _MIN_WEIGHT = 1e-6
 # direction, above what step 1's errors give a constant constraint on
 # noise-free data.
 _TURNING_SPREAD = 1e-3
+# ConstraintConsistentPolicyCV's margin of ties for step 1's components:
+# chosen on bench_generalisation's instances (docs/settings.md).
+_COMPONENT_TOLERANCE = 0.25
 
 
 def consistent_least_squares(
@@ -847,6 +850,18 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
     basis (or the local models' centres) is placed once on all the states
     and shared by the folds: it uses no targets.
 
+    Which ridge wins. Each fold's held-out error is the relative
+    inconsistency ``1 - score``, with the held-out samples weighted as the
+    fit weights its own (``weighting``). The folds' errors are combined by
+    their geometric mean: held-out task spaces predicted to 1e-6 and to
+    1e-2 then count alike in relative terms, where an arithmetic mean of
+    the scores would listen only to the worst. Ridges whose combined error
+    is within ``tolerance`` of the best one's are ties, and the strongest of
+    them is chosen: step 1's own errors in the held-out components put a
+    floor under every candidate's error, and below that floor the folds
+    cannot tell the ridges apart, while the weakly constrained directions
+    still want the prior (``docs/settings.md`` has the measurements).
+
     Parameters
     ----------
     basis, model, sigma2, weighting, random_state
@@ -876,22 +891,35 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         groups)`` is called) or an iterable of ``(train, test)`` index
         arrays: used as given, e.g. ``GroupKFold`` over trajectories
         (``docs/model-selection.md``).
+    tolerance : "auto" or float, default="auto"
+        Relative margin of the ties above: the largest of ``alphas`` whose
+        combined held-out error is at most ``(1 + tolerance)`` times the
+        best one's is chosen; 0 picks the best error (the largest among
+        exact ties). ``"auto"``: 0.25 for step 1's components (no
+        ``projections``), whose errors put the floor under the folds'
+        errors; 0 with ``projections``, where the targets carry no such
+        error and a held-out difference of 1 % can be a factor of 20 in
+        the policy (``tests/test_policy_cv.py``). Not used with GCV.
 
     Attributes
     ----------
     alpha_ : float
-        The chosen relative ridge: the one of ``alphas`` with the best mean
-        score, the largest among exact ties.
+        The chosen relative ridge: the largest of ``alphas`` within
+        ``tolerance`` of the best combined held-out error (with GCV: the
+        best GCV value, the largest among exact ties).
     penalty_ : float or ndarray of shape (n_local_models,)
         The absolute penalty of the final fit (one per local model for
         ``"local_linear"``).
     best_score_ : float
-        Mean held-out score of ``alpha_`` (minus its GCV value, when
+        ``"mean_test_score"`` of ``alpha_`` (minus its GCV value, when
         chosen by GCV).
     cv_results_ : dict of ndarray
-        ``"alphas"``, ``"mean_test_score"``, ``"std_test_score"`` and
-        ``"split<i>_test_score"`` per fold, over ``alphas`` (with GCV:
-        ``"mean_test_score"`` is minus the GCV value).
+        Over ``alphas``: ``"alphas"``; ``"split<i>_test_score"``, the
+        held-out score of each fold (``1 -`` its relative error, weighted as
+        above); ``"mean_test_score"``, one minus the geometric mean of the
+        folds' errors; ``"std_test_score"``, the folds' scores' standard
+        deviation (with GCV: ``"mean_test_score"`` only, minus the GCV
+        value).
     n_splits_ : int
         Folds used (0 with GCV).
     basis_, coef_, centers_, local_coefs_, n_dropped_, n_features_in_, feature_names_in_
@@ -919,7 +947,14 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         key: value
         for key, value in ConstraintConsistentPolicy._parameter_constraints.items()
         if key != "alpha"
-    } | {"alphas": ["array-like"], "cv": [None, "cv_object"]}
+    } | {
+        "alphas": ["array-like"],
+        "cv": [None, "cv_object"],
+        "tolerance": [
+            StrOptions({"auto"}),
+            Interval(numbers.Real, 0, None, closed="left"),
+        ],
+    }
 
     def __init__(
         self,
@@ -929,6 +964,7 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         sigma2=0.25,
         alphas=DEFAULT_ALPHAS,
         cv=None,
+        tolerance="auto",
         weighting="norm",
         random_state=None,
     ):
@@ -937,6 +973,7 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         self.sigma2 = sigma2
         self.alphas = alphas
         self.cv = cv
+        self.tolerance = tolerance
         self.weighting = weighting
         self.random_state = random_state
 
@@ -993,7 +1030,15 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
                     "no fold could be scored (every held-out part has zero weight "
                     "or zero variance); give more task spaces or another cv."
                 )
-            mean = np.nanmean(scores, axis=0)
+            # 1 - score is the relative error; below eps it is the score's
+            # round-off, so every candidate there ties.
+            errors = np.maximum(1.0 - scores, np.finfo(float).eps)
+            combined = np.exp(np.nanmean(np.log(errors), axis=0))
+            mean = 1.0 - combined
+            tolerance = self.tolerance
+            if tolerance == "auto":
+                tolerance = _COMPONENT_TOLERANCE if N is None else 0.0
+            tied = np.flatnonzero(combined <= (1.0 + tolerance) * combined.min())
             results = {f"split{i}_test_score": s for i, s in enumerate(scores)}
             results.update(std_test_score=np.nanstd(scores, axis=0))
         else:
@@ -1004,9 +1049,10 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
                 for f in factors
             )
             results = {}
-        # Exact ties (noise-free data often score 1 for every small ridge)
-        # keep the strongest ridge: the smoother policy explains them as well.
-        tied = np.flatnonzero(mean == np.max(mean))
+            # Exact ties (noise-free data often score alike for every small
+            # ridge) keep the strongest ridge: the smoother policy explains
+            # them as well.
+            tied = np.flatnonzero(mean == np.max(mean))
         best = int(tied[np.argmax(alphas[tied])])
         if factors is None:
             factors = self._factors(kept_X, kept_V, kept_w, rows, layout)
@@ -1055,11 +1101,16 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         except ValueError:  # nothing to fit in this fold (all zero, no rows)
             return np.full(len(alphas), np.nan)
         held = {} if N is None else {"projections": N[test]}
+        weight = w[test]
+        if self.weighting == "norm":
+            # the held-out samples weighted as the fit weights its own
+            Z = V[test] if N is None else np.einsum("nij,nj->ni", N[test], V[test])
+            weight = weight * np.sum(Z**2, axis=1)
         scores = np.full(len(alphas), np.nan)
         for i, est in enumerate(path):
             try:
                 scores[i] = ConstraintConsistentPolicy.score(
-                    est, X[test], V[test], sample_weight=w[test], **held
+                    est, X[test], V[test], sample_weight=weight, **held
                 )
             except ValueError:  # zero weight or variance in the held-out part
                 pass

@@ -46,7 +46,8 @@ def _mean_eigenvalue(policy, X, V):
 def test_scores_are_the_held_out_task_spaces_by_hand(three_spaces, model):
     # Each fold: a ConstraintConsistentPolicy with the absolute penalty
     # rel * (the fold's mean eigenvalue) on the basis placed on all states,
-    # scored by its own score on the held-out task space.
+    # scored by its own score on the held-out task space, whose samples are
+    # weighted by ||v||^2 as the fit weights its own (weighting="norm").
     X, V, g, _ = three_spaces
     cv = ConstraintConsistentPolicyCV(
         _basis(), model=model, sigma2=0.5, alphas=ALPHAS
@@ -59,13 +60,36 @@ def test_scores_are_the_held_out_task_spaces_by_hand(three_spaces, model):
             )._fit_path(
                 X[train], V[train], None, [rel], relative=True, layout=cv._layout(X)
             )
-            expected = path[0].score(X[test], V[test])
+            weight = np.sum(V[test] ** 2, axis=1)
+            expected = path[0].score(X[test], V[test], sample_weight=weight)
             assert_allclose(cv.cv_results_[f"split{i}_test_score"][j], expected)
     scores = np.array([cv.cv_results_[f"split{i}_test_score"] for i in range(3)])
-    assert_allclose(cv.cv_results_["mean_test_score"], scores.mean(axis=0))
-    best = int(np.argmax(scores.mean(axis=0)))
+    # one minus the geometric mean of the folds' relative errors
+    combined = np.prod(1 - scores, axis=0) ** (1 / 3)
+    assert_allclose(cv.cv_results_["mean_test_score"], 1 - combined)
+    # the strongest ridge within tolerance ("auto": 0.25 for components) of
+    # the best combined error
+    best = max(j for j in range(len(ALPHAS)) if combined[j] <= 1.25 * combined.min())
     assert cv.alpha_ == ALPHAS[best]
-    assert cv.best_score_ == pytest.approx(scores.mean(axis=0)[best])
+    assert cv.best_score_ == pytest.approx(1 - combined[best])
+
+
+def test_tolerance_trades_the_best_held_out_error_for_a_stronger_ridge(three_spaces):
+    X, V, g, _ = three_spaces
+    strict = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS, tolerance=0).fit(
+        X, V, g
+    )
+    loose = clone(strict).set_params(tolerance=1e6).fit(X, V, g)
+    errors = 1 - strict.cv_results_["mean_test_score"]
+    assert strict.alpha_ == ALPHAS[int(np.argmin(errors))]
+    # a margin of a million admits every candidate whose error is at most
+    # 1e6 times the best: the strongest of those
+    bound = (1 + 1e6) * errors.min()
+    admitted = [a for a, e in zip(ALPHAS, errors, strict=True) if e <= bound]
+    assert loose.alpha_ == max(admitted) > strict.alpha_
+    assert_allclose(
+        loose.cv_results_["mean_test_score"], strict.cv_results_["mean_test_score"]
+    )
 
 
 def test_relative_penalty_is_the_mean_eigenvalue(three_spaces):
@@ -125,7 +149,10 @@ def test_one_task_space_uses_gcv(three_spaces):
         hat = design @ np.linalg.solve(gram + penalty * np.eye(len(gram)), design.T)
         rss = np.sum((target - hat @ target) ** 2)
         expected.append(n * rss / (n - np.trace(hat)) ** 2)
-    assert_allclose(-cv.cv_results_["mean_test_score"], expected, rtol=1e-6)
+    # At the smallest ridge (1e-10 of the mean eigenvalue) the explicit hat
+    # matrix keeps about 6 digits of the tiny RSS (3e-6 apart seen with
+    # NumPy 2.4); a wrong GCV differs by orders of magnitude.
+    assert_allclose(-cv.cv_results_["mean_test_score"], expected, rtol=1e-4)
     assert cv.alpha_ == ALPHAS[int(np.argmin(expected))]
 
 
@@ -169,6 +196,11 @@ def test_projections_are_scored_on_every_nullspace_direction():
     ]
     chosen = unconstrained_policy_error(data.pi, projected.predict(data.X))
     assert chosen <= 2 * min(errors) and chosen < 1e-2 < max(errors)
+    # With projections "auto" means no margin: here 1e-6 is within 1 % of
+    # the best held-out error and 20 times worse on the truth.
+    combined = 1 - projected.cv_results_["mean_test_score"]
+    assert projected.alpha_ == ALPHAS[int(np.argmin(combined))]
+    assert combined[1] < 1.25 * combined.min() and errors[1] > 10 * min(errors)
 
 
 def test_bad_alphas_and_groups(three_spaces):
