@@ -195,6 +195,7 @@ def main(argv=None):
     frame = pd.DataFrame([row for rows in results for row in rows])
     args.out_dir.mkdir(parents=True, exist_ok=True)
     name = f"ridge_rules_{args.start}"
+    frame.insert(0, "commit", stamp)
     frame.to_csv(args.out_dir / f"{name}.csv", index=False)
     write_markdown(
         frame,
@@ -204,6 +205,7 @@ def main(argv=None):
         argv=argv,
         start=args.start,
     )
+    return frame
 
 
 if __name__ == "__main__":

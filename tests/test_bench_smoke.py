@@ -331,6 +331,28 @@ def test_bench_default_cases_smoke(tmp_path):
     _assert_stamped(before, bench, (tmp_path / "default_cases.md").read_text(), [csv])
 
 
+def test_bench_ridge_rules_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_ridge_rules.py")
+    before = bench.source_stamp()
+    frame = bench.main(
+        ["--families", "toy", "planar3", "--n-instances", "1", "--noise", "0"]
+        + ["--n-trajectories", "6", "--n-steps", "15", "--out-dir", str(tmp_path)]
+    )
+    rules = [bench.BEFORE] + [bench._geometric(m) for m in bench.MARGINS]
+    assert set(frame.rule) == set(rules) | {"step1_best"}
+    # the best ridge of the grid, judged on the truth, is never beaten
+    for _, part in frame.groupby("family"):
+        best = part.set_index("rule").nUPE_heldout
+        assert (best >= best["step1_best"]).all() and np.isfinite(best).all()
+    # a wider margin never picks a weaker ridge
+    for _, part in frame.groupby("family"):
+        alpha = part.set_index("rule").rel_alpha
+        margins = [alpha[bench._geometric(m)] for m in bench.MARGINS]
+        assert margins == sorted(margins)
+    csv = tmp_path / "ridge_rules_0.csv"
+    _assert_stamped(before, bench, (tmp_path / "ridge_rules_0.md").read_text(), [csv])
+
+
 def test_bench_smoothing_smoke(tmp_path):
     bench = _load_script(BENCHMARKS / "bench_smoothing.py")
     before = bench.source_stamp()
