@@ -21,9 +21,8 @@ directions do not turn, every rule uses its GCV choice):
   within ``(1 + t)`` of the best one's: ``ConstraintConsistentPolicyCV(
   tolerance=t)``, for ``t`` in 0, 0.25 (the default, ``"auto"``) and 0.5.
 
-Two disjoint sets of instances: the margin was chosen on instances 0-19
-(``--start 0``) and checked on 20-39 (``--start 20``), new plants of the
-same families.
+``--start`` picks the instances: ``--start 20`` gives 20-39, new plants of
+the same families, disjoint from the default 0-19.
 
 Per family and noise level: the median and 90th percentile of the held-out
 nUPE, the median ratio to ``step1_best``, and against ``mean score`` the
