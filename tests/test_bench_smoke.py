@@ -376,7 +376,11 @@ def test_bench_smoothing_smoke(tmp_path):
     est = NullspaceComponentRegressor(
         smoothing=list(row.smoothing), smoothing_cv=5, random_state=drawn.model_seed
     ).fit(X, U, groups=g)
-    assert_allclose(est.smoothing_scores_.mean(axis=1), row.cv_score, rtol=1e-12)
+    # compared as errors (1 - score, about 1e-6 here): another CPU's BLAS
+    # kernels move them by up to 2e-4 of themselves, a changed weight by far more
+    assert_allclose(
+        1 - est.smoothing_scores_.mean(axis=1), 1 - row.cv_score, rtol=1e-3
+    )
     # the weight reaches the fit: the two step-1 fits differ
     assert frame.E_ns_train.iloc[0] != frame.E_ns_train.iloc[1]
     assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text

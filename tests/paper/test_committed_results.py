@@ -4,10 +4,13 @@ Each trial is rerun as the reproduction runs it (one BLAS thread, the same
 seed) and its metrics are compared with the committed rows of
 ``paper/results/*_trials.csv``. The trials are ones whose optima are well
 separated (linear and limit-cycle toy policies, the planar arm, the KUKA
-arm's anchored continuation), so the tolerance, 1e-4 relative, only allows
-for another BLAS's or library version's last bits; on the machine that
-wrote the files they agree exactly. A change that alters the arithmetic must
-regenerate the files (``python -m paper reproduce ...``).
+arm's anchored continuation), so the tolerance, 5e-3 relative, only allows
+for another CPU's BLAS kernels or another library version: OpenBLAS picks its
+kernels by CPU (Haswell, SkylakeX, Sandybridge, ...), and between kernel
+types at one commit the planar arm's E_ns moved by up to 2.6e-4 and the
+nUPE of its GCV row (a ridge of 1e-15 amplifies the last bits) by 7e-4.
+On one machine the files agree exactly. A change that alters the arithmetic
+must regenerate the files (``python -m paper reproduce ...``).
 """
 
 from pathlib import Path
@@ -22,7 +25,7 @@ from paper import kuka, planar, toy
 pytestmark = pytest.mark.paper
 
 RESULTS = Path(__file__).resolve().parents[2] / "paper" / "results"
-RTOL = 1e-4
+RTOL = 5e-3
 # Normalised errors at rounding level (step 2 given the true N: 1e-27) have
 # no relative precision.
 ATOL = 1e-12
@@ -30,15 +33,23 @@ ATOL = 1e-12
 
 def _compare(rows, committed, keys, metrics):
     assert rows, "the trial returned no rows"
+    # every mismatch is reported, not only the first: it tells a kernel's
+    # last bits (a few, small) from a changed computation (many, large)
+    mismatches = []
     for row in rows:
         match = committed
         for key in keys + ["method"]:
             match = match[match[key] == row[key]]
         assert len(match) == 1, f"no single committed row for {row['method']}"
         for metric in metrics:
-            np.testing.assert_allclose(
-                row[metric], match.iloc[0][metric], rtol=RTOL, atol=ATOL, err_msg=metric
-            )
+            ours, theirs = row[metric], match.iloc[0][metric]
+            if not np.isclose(ours, theirs, rtol=RTOL, atol=ATOL):
+                moved = abs(ours - theirs) / max(abs(theirs), ATOL)
+                mismatches.append(
+                    f"{row['method']} {metric}: {ours:.6g} vs committed "
+                    f"{theirs:.6g} (relative {moved:.2g})"
+                )
+    assert not mismatches, "\n".join(mismatches)
 
 
 def _first_seed(frame, **where):
