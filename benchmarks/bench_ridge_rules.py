@@ -19,7 +19,15 @@ directions do not turn, every rule uses its GCV choice):
   samples weighted by ``||v||^2`` as the fit weights its own) combined by
   their geometric mean, and the largest ridge whose combined error is
   within ``(1 + t)`` of the best one's: ``ConstraintConsistentPolicyCV(
-  tolerance=t)``, for ``t`` in 0, 0.25 (the default, ``"auto"``) and 0.5.
+  tolerance=t)``, for ``t`` in 0, 0.25 (the default, ``"auto"``) and 0.5;
+- ``geometric, 1 s.e.``: the same errors, the largest ridge whose mean
+  log error is within one standard error (over the folds) of the best
+  one's mean, the one-standard-error rule of cross-validated lasso fits;
+- ``geometric, paired 1 s.e.``: the same with the standard error of the
+  per-fold differences of log errors to the best ridge, which leaves out
+  how far apart the folds' error levels are (a task space predicted to
+  1e-6 beside one predicted to 1e-2) and keeps how each fold's error
+  changes with the ridge.
 
 ``--start`` picks the instances: ``--start 20`` gives 20-39, new plants of
 the same families, disjoint from the default 0-19.
@@ -65,11 +73,32 @@ from _common import commit_line, source_stamp  # noqa: E402
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
 MARGINS = (0.0, 0.25, 0.5)
 BEFORE = "mean score"
+SE = "geometric, 1 s.e."
+PAIRED_SE = "geometric, paired 1 s.e."
 ALPHAS = np.asarray(DEFAULT_ALPHAS)
 
 
 def _geometric(margin):
     return f"geometric, margin {margin:g}"
+
+
+def _standard_error_choices(cv):
+    """The one-standard-error rules on a fitted CV's folds (module docstring)."""
+    splits = sorted(k for k in cv.cv_results_ if k.startswith("split"))
+    scores = np.array([cv.cv_results_[k] for k in splits])
+    logs = np.log(np.maximum(1.0 - scores, np.finfo(float).eps))
+    logs = logs[~np.isnan(logs).any(axis=1)]  # folds that could not be scored
+    mean = logs.mean(axis=0)
+    best = int(np.argmin(mean))
+    n = len(logs)
+    if n < 2:  # no spread to measure: the best ridge
+        return {SE: float(ALPHAS[best]), PAIRED_SE: float(ALPHAS[best])}
+    spread = logs[:, best].std(ddof=1) / np.sqrt(n)
+    paired = (logs - logs[:, [best]]).std(axis=0, ddof=1) / np.sqrt(n)
+    return {
+        SE: float(ALPHAS[mean <= mean[best] + spread].max()),
+        PAIRED_SE: float(ALPHAS[mean - mean[best] <= paired].max()),
+    }
 
 
 def _mean_score_choice(X, V, groups, seed, layout):
@@ -112,6 +141,10 @@ def run_instance(family, instance, noise, seed, sizes):
         if uses_gcv
         else _mean_score_choice(X, V, g, model_seed, path[0].basis_)
     )
+    if uses_gcv:
+        chosen.update({SE: cv.alpha_, PAIRED_SE: cv.alpha_})
+    else:
+        chosen.update(_standard_error_choices(cv))
     chosen["step1_best"] = float(ALPHAS[int(np.argmin(errors))])
     index = {float(a): i for i, a in enumerate(ALPHAS)}
     return [
@@ -128,7 +161,8 @@ def run_instance(family, instance, noise, seed, sizes):
 
 
 def write_markdown(frame, path, *, stamp, wall, argv, start):
-    rules = [BEFORE] + [_geometric(m) for m in MARGINS] + ["step1_best"]
+    rules = [BEFORE] + [_geometric(m) for m in MARGINS] + [SE, PAIRED_SE]
+    rules.append("step1_best")
     lines = [
         "# Choosing step 2's ridge from the held-out task spaces",
         "",

@@ -6,6 +6,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -339,7 +340,7 @@ def test_bench_ridge_rules_smoke(tmp_path):
         + ["--n-trajectories", "6", "--n-steps", "15", "--out-dir", str(tmp_path)]
     )
     rules = [bench.BEFORE] + [bench._geometric(m) for m in bench.MARGINS]
-    assert set(frame.rule) == set(rules) | {"step1_best"}
+    assert set(frame.rule) == set(rules) | {bench.SE, bench.PAIRED_SE, "step1_best"}
     # the best ridge of the grid, judged on the truth, is never beaten
     for _, part in frame.groupby("family"):
         best = part.set_index("rule").nUPE_heldout
@@ -349,6 +350,24 @@ def test_bench_ridge_rules_smoke(tmp_path):
         alpha = part.set_index("rule").rel_alpha
         margins = [alpha[bench._geometric(m)] for m in bench.MARGINS]
         assert margins == sorted(margins)
+        assert alpha[bench.SE] >= margins[0] and alpha[bench.PAIRED_SE] >= margins[0]
+    # the standard-error rules by hand: three folds, errors over four ridges
+    errors = np.array(
+        [[1e-6, 1e-6, 2e-6, 1e-3], [1e-2, 1e-2, 1.1e-2, 1e-1], [1e-4, 9e-5, 3e-4, 1e-2]]
+    )
+    scores = {f"split{i}_test_score": 1 - e for i, e in enumerate(errors)}
+    saved, bench.ALPHAS = bench.ALPHAS, np.array([1e-6, 1e-4, 1e-2, 1.0])
+    try:
+        chosen = bench._standard_error_choices(SimpleNamespace(cv_results_=scores))
+    finally:
+        bench.ALPHAS = saved
+    logs = np.log(errors)  # best: ridge 1e-4 (mean log error smallest)
+    assert np.argmin(logs.mean(axis=0)) == 1
+    spread = logs[:, 1].std(ddof=1) / np.sqrt(3)  # about 2.7: wide
+    paired = (logs - logs[:, [1]]).std(axis=0, ddof=1) / np.sqrt(3)
+    assert logs[:, 2].mean() - logs[:, 1].mean() <= spread
+    assert logs[:, 2].mean() - logs[:, 1].mean() > paired[2]
+    assert chosen == {bench.SE: 1e-2, bench.PAIRED_SE: 1e-4}
     csv = tmp_path / "ridge_rules_0.csv"
     _assert_stamped(before, bench, (tmp_path / "ridge_rules_0.md").read_text(), [csv])
 
@@ -378,9 +397,7 @@ def test_bench_smoothing_smoke(tmp_path):
     ).fit(X, U, groups=g)
     # compared as errors (1 - score, about 1e-6 here): another CPU's BLAS
     # kernels move them by up to 2e-4 of themselves, a changed weight by far more
-    assert_allclose(
-        1 - est.smoothing_scores_.mean(axis=1), 1 - row.cv_score, rtol=1e-3
-    )
+    assert_allclose(1 - est.smoothing_scores_.mean(axis=1), 1 - row.cv_score, rtol=1e-3)
     # the weight reaches the fit: the two step-1 fits differ
     assert frame.E_ns_train.iloc[0] != frame.E_ns_train.iloc[1]
     assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text
