@@ -203,7 +203,7 @@ def main(argv=None):
     parser.add_argument("--families", nargs="+", default=list(FAMILIES))
     parser.add_argument("--n-instances", type=int, default=20)
     parser.add_argument("--start", type=int, default=0)
-    parser.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.01])
+    parser.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.01, 0.05])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-trajectories", type=int, default=None)
     parser.add_argument("--n-steps", type=int, default=None)
