@@ -403,3 +403,25 @@ def test_bench_smoothing_smoke(tmp_path):
     assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text
     csv = tmp_path / "smoothing.csv"
     _assert_stamped(before, bench, (tmp_path / "smoothing.md").read_text(), [csv])
+
+
+def test_compare_generalisation_pairs_instances(tmp_path):
+    compare = _load_script(BENCHMARKS / "compare_generalisation.py")
+    rows = dict(family="toy", noise=0.0, method="default", rel_alpha=1e-3)
+    old = pd.DataFrame(
+        [dict(rows, instance=i, nUPE_heldout=e) for i, e in enumerate([1.0, 1.0, 1.0])]
+    )
+    # instance 2 first: pairing is by instance, not by row order
+    new = pd.DataFrame(
+        [
+            dict(rows, instance=i, nUPE_heldout=e)
+            for i, e in [(2, 1.05), (0, 10.0), (1, 0.1)]
+        ]
+    )
+    old.to_csv(tmp_path / "old.csv", index=False)
+    new.to_csv(tmp_path / "new.csv", index=False)
+    table, both = compare.main([str(tmp_path / "old.csv"), str(tmp_path / "new.csv")])
+    (row,) = table.to_dict("records")
+    assert_allclose(row["mean_log10"], np.log10(1.05) / 3)
+    assert (row["better"], row["worse"]) == (1, 1)  # 5 % is not moved
+    assert row["new_median"] == 1.05
