@@ -11,6 +11,10 @@ the same seeds draw the same plants), every setting of a fixed grid is
   folds of one each leave one to train on) and ``trajectories``
   (``GroupKFold(3)`` over the trajectories, the task-space labels routed
   to ``fit`` and ``score`` under another name, ``docs/model-selection.md``);
+  each also ``, log``: the same folds ranked by
+  ``scoring=neg_log_inconsistency_scorer`` (the mean over folds of
+  ``-log(1 - score)``, minus the log of the folds' geometric mean error),
+  computed from the same search's per-fold scores;
 - refitted on all the training data and judged by its true nUPE on a fresh
   data set of the same plant and policy.
 
@@ -63,6 +67,7 @@ FAMILIES = ("toy", "planar2", "planar3", "planar4")
 STEP1_RBFS = (16, 36)
 WIDTHS = ("mean_distance", 0.5, 1.0)
 DESIGNS = ("task spaces", "trajectories")
+LOG = ", log"
 N_TRAJECTORY_FOLDS = 3
 
 
@@ -83,7 +88,7 @@ def _learner(seed):
 
 
 def _cv_scores(learner, design, X, U, groups, trajectory):
-    """Mean held-out score of every grid setting (in ParameterGrid order)."""
+    """Every grid setting's CV score (ParameterGrid order), plain and ``LOG``."""
     with sklearn.config_context(enable_metadata_routing=True):
         if design == "task spaces":
             search = GridSearchCV(
@@ -98,7 +103,11 @@ def _cv_scores(learner, design, X, U, groups, trajectory):
                 est, _grid(), cv=GroupKFold(N_TRAJECTORY_FOLDS), refit=False
             )
             search.fit(X, U, groups=trajectory, task_space=groups)
-    return search.cv_results_["params"], search.cv_results_["mean_test_score"]
+    results = search.cv_results_
+    splits = np.array([results[k] for k in results if k.startswith("split")])
+    # what scoring=neg_log_inconsistency_scorer gives on the same folds
+    log = -np.log(np.maximum(1.0 - splits, np.finfo(float).eps)).mean(axis=0)
+    return results["params"], {"": results["mean_test_score"], LOG: log}
 
 
 def run_instance(family, instance, seed, sizes):
@@ -123,20 +132,21 @@ def run_instance(family, instance, seed, sizes):
         if design == "task spaces" and len(np.unique(groups)) < 3:
             continue
         params, scores = _cv_scores(learner, design, X, U, groups, data.trajectory)
-        for setting, score in zip(params, scores, strict=True):
-            key = tuple(setting[name] for name in _grid())
-            rows.append(
-                dict(
-                    family=family,
-                    instance=instance,
-                    n_task_spaces=len(np.unique(groups)),
-                    design=design,
-                    step1_rbfs=setting["nullspace__basis__n_centers"],
-                    policy_width=str(setting["policy__basis__width"]),
-                    score=float(score),
-                    nUPE_fresh=truth[key],
+        for suffix, values in scores.items():
+            for setting, score in zip(params, values, strict=True):
+                key = tuple(setting[name] for name in _grid())
+                rows.append(
+                    dict(
+                        family=family,
+                        instance=instance,
+                        n_task_spaces=len(np.unique(groups)),
+                        design=design + suffix,
+                        step1_rbfs=setting["nullspace__basis__n_centers"],
+                        policy_width=str(setting["policy__basis__width"]),
+                        score=float(score),
+                        nUPE_fresh=truth[key],
+                    )
                 )
-            )
     for row in rows:
         row["seconds"] = time.perf_counter() - start
     return rows
@@ -212,12 +222,13 @@ def main(argv=None):
     parser.add_argument("--n-jobs", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-trajectories", type=int, default=None)
+    parser.add_argument("--n-steps", type=int, default=None)
     parser.add_argument(
         "--out-dir", type=Path, default=Path(__file__).parent / "results"
     )
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else argv
-    sizes = gen.instance_sizes(args.n_trajectories)
+    sizes = gen.instance_sizes(args.n_trajectories, args.n_steps)
     stamp = source_stamp()
     start = time.perf_counter()
 

@@ -18,9 +18,14 @@ ground truth, only the observed nullspace motion; ``projected_policy_error``
 (nPPE, normalised by the variance of the true policy, as nCPE is) needs the
 true policy and constraint; ``subspace_error`` (not normalised) needs the true
 constraint.
+
+``neg_log_inconsistency_scorer`` is a scorer for ``GridSearchCV``: minus the
+log of a fold's relative inconsistency ``1 - estimator.score``, so that the
+search's mean over folds is the log of their geometric mean.
 """
 
 import numpy as np
+from sklearn.utils.metadata_routing import MetadataRequest
 from sklearn.utils.validation import check_array
 
 from sklearn_nullspace._validation import check_scale
@@ -35,6 +40,7 @@ __all__ = [
     "projected_policy_error",
     "subspace_error",
     "total_variance",
+    "neg_log_inconsistency_scorer",
 ]
 
 
@@ -392,3 +398,45 @@ def subspace_error(N_true, N_pred, *, sample_weight=None):
     w = _weights(sample_weight, len(N_true))
     sq_err = ((N_pred - N_true) ** 2).sum(axis=(1, 2))
     return float(np.average(sq_err, weights=w))
+
+
+class _NegLogInconsistencyScorer:
+    """``-log(max(1 - estimator.score(X, y, ...), eps))``: see the instance."""
+
+    def __call__(self, estimator, X, y, groups=None, sample_weight=None):
+        params = {} if groups is None else {"groups": groups}
+        if sample_weight is not None:
+            params["sample_weight"] = sample_weight
+        error = 1.0 - float(estimator.score(X, y, **params))
+        if not np.isfinite(error):
+            raise ValueError(f"the estimator's score is not finite ({1.0 - error}).")
+        # below eps, 1 - score is the score's round-off: every such fold ties
+        return -float(np.log(max(error, np.finfo(float).eps)))
+
+    def get_metadata_routing(self):
+        # A scorer asks for what its estimator's score needs (scikit-learn
+        # has no public scorer base class to inherit this from).
+        request = MetadataRequest(owner=type(self).__name__)
+        request.score.add_request(param="groups", alias=True)
+        request.score.add_request(param="sample_weight", alias=True)
+        return request
+
+    def __repr__(self):
+        return "neg_log_inconsistency_scorer"
+
+
+neg_log_inconsistency_scorer = _NegLogInconsistencyScorer()
+"""Scorer for ``GridSearchCV(scoring=...)``: minus the log of ``1 - score``.
+
+The estimator's own ``score`` (of :class:`~sklearn_nullspace.TwoStepNullspaceLearner`
+or any estimator here) is ``1 - e`` with ``e`` a relative inconsistency;
+this scorer returns ``-log(e)``, so the mean over folds that ``GridSearchCV``
+ranks by is minus the log of the folds' *geometric* mean error. Held-out
+task spaces are predicted to very different levels (one to 1e-6, another
+to 1e-2), and the arithmetic mean of the plain scores listens only to the
+worst fold; the geometric mean weighs each fold's relative change alike,
+as :class:`~sklearn_nullspace.ConstraintConsistentPolicyCV` does for step
+2's ridge. Use it with folds over task spaces (``docs/model-selection.md``
+has the measurements). With metadata routing on it receives ``groups`` and
+``sample_weight`` and passes them to ``score``.
+"""

@@ -372,6 +372,28 @@ def test_bench_ridge_rules_smoke(tmp_path):
     _assert_stamped(before, bench, (tmp_path / "ridge_rules_0.md").read_text(), [csv])
 
 
+def test_bench_model_selection_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_model_selection.py")
+    bench.STEP1_RBFS, bench.WIDTHS = (16,), ("mean_distance", 1.0)  # two settings
+    before = bench.source_stamp()
+    frame, _ = bench.main(
+        ["--families", "planar2", "--n-instances", "1", "--n-trajectories", "6"]
+        + ["--n-steps", "15", "--out-dir", str(tmp_path)]
+    )
+    designs = [d + suffix for d in bench.DESIGNS for suffix in ("", bench.LOG)]
+    assert set(frame.design) == set(designs)
+    # the log designs rank the same fits: each setting's true error is shared
+    for design in bench.DESIGNS:
+        plain = frame[frame.design == design].reset_index(drop=True)
+        logged = frame[frame.design == design + bench.LOG].reset_index(drop=True)
+        assert_allclose(plain.nUPE_fresh, logged.nUPE_fresh)
+        # the geometric mean error is at most the arithmetic one
+        assert (np.exp(-logged.score) <= 1 - plain.score + 1e-12).all()
+    md = (tmp_path / "model_selection.md").read_text()
+    assert "task spaces, log" in md
+    _assert_stamped(before, bench, md, [tmp_path / "model_selection.csv"])
+
+
 def test_bench_smoothing_smoke(tmp_path):
     bench = _load_script(BENCHMARKS / "bench_smoothing.py")
     before = bench.source_stamp()

@@ -20,7 +20,7 @@ import pytest
 import sklearn
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
-from sklearn.model_selection import GridSearchCV, GroupKFold
+from sklearn.model_selection import GridSearchCV, GroupKFold, cross_validate
 
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
@@ -29,7 +29,10 @@ from sklearn_nullspace import (
     TwoStepNullspaceLearner,
 )
 from sklearn_nullspace.datasets import make_toy
-from sklearn_nullspace.metrics import unconstrained_policy_error
+from sklearn_nullspace.metrics import (
+    neg_log_inconsistency_scorer,
+    unconstrained_policy_error,
+)
 
 pytestmark = pytest.mark.filterwarnings("ignore", category=ConvergenceWarning)
 
@@ -147,3 +150,61 @@ def test_grid_search_over_trajectory_folds(problem):
         gs.fit(train.X, train.U, groups=train.trajectory, task_space=train.groups)
     _check_choice(gs, true_error)
     assert gs.best_estimator_.groups_.tolist() == [0, 1, 2]
+
+
+def test_log_scorer_ranks_by_the_folds_geometric_mean():
+    # Each fold's value is -log(1 - score) with the fold's groups routed to
+    # score, so a search's mean over folds is minus the log of the plain
+    # score's geometric mean error.
+    data = make_toy(policy="linear", n_constraints=4, n_trajectories=5, random_state=0)
+    learner = _learner().set_params(nullspace__smoothing=1e-4)
+    cv = GroupKFold(2)
+    with sklearn.config_context(enable_metadata_routing=True):
+        result = cross_validate(
+            learner,
+            data.X,
+            data.U,
+            cv=cv,
+            scoring=neg_log_inconsistency_scorer,
+            params={"groups": data.groups},
+            return_estimator=True,
+            error_score="raise",
+        )
+    folds = cv.split(data.X, data.U, data.groups)
+    for value, est, (_, test) in zip(
+        result["test_score"], result["estimator"], folds, strict=True
+    ):
+        plain = est.score(data.X[test], data.U[test], groups=data.groups[test])
+        assert value == pytest.approx(-np.log(1.0 - plain), rel=1e-12)
+        # two task spaces per held-out fold: without its groups, score would
+        # take them for one
+        assert len(np.unique(data.groups[test])) == 2
+        mixed = est.score(data.X[test], data.U[test])
+        assert value != pytest.approx(-np.log(1.0 - mixed), rel=1e-3)
+
+
+def test_log_scorer_passes_groups_and_weights_and_rejects_nan():
+    class Recorder:
+        def __init__(self, value):
+            self.value = value
+
+        def score(self, X, y, groups=None, sample_weight=None):
+            self.seen = (groups, sample_weight)
+            return self.value
+
+    est = Recorder(1.0 - 1e-3)
+    X = np.zeros((2, 1))
+    assert neg_log_inconsistency_scorer(est, X, X, groups=[0, 1]) == pytest.approx(
+        -np.log(1e-3)
+    )
+    assert est.seen == ([0, 1], None)
+    neg_log_inconsistency_scorer(est, X, X, sample_weight=[1.0, 2.0])
+    assert est.seen == (None, [1.0, 2.0])
+    # a perfect fold ties with every fold better than round-off
+    assert neg_log_inconsistency_scorer(Recorder(1.0), X, X) == pytest.approx(
+        -np.log(np.finfo(float).eps)
+    )
+    with pytest.raises(ValueError, match="not finite"):
+        neg_log_inconsistency_scorer(Recorder(np.nan), X, X)
+    request = neg_log_inconsistency_scorer.get_metadata_routing()
+    assert set(request.score.requests) >= {"groups", "sample_weight"}
