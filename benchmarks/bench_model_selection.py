@@ -191,13 +191,14 @@ def write_markdown(frame, path, *, stamp, argv, wall):
         "median (and minimum) over instances of the Spearman correlation "
         "between the CV score and minus the true nUPE on fresh data, the "
         "instances whose pick is good (true nUPE at most max(1.5x the grid's "
-        "best, best + 1e-3)), and the median ratio of the pick's nUPE to the "
-        "best. Targets: median correlation at least 0.8, good picks in at "
-        "least 80 % of instances.",
+        "best, best + 1e-3)), the median ratio of the pick's nUPE to the "
+        "best and the mean of its log10 (the pick's cost in decades, counting "
+        "how bad the bad picks are). Targets: median correlation at least "
+        "0.8, good picks in at least 80 % of instances.",
         "",
         "| family | design | instances | Spearman median (min) | good picks | "
-        "pick / best, median (max) | targets |",
-        "|---|---|---|---|---|---|---|",
+        "pick / best, median (max) | mean log10 | targets |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for (family, design), sub in summary.groupby(["family", "design"], sort=False):
         rho, good = sub.spearman.median(), sub.good_pick.mean()
@@ -205,7 +206,8 @@ def write_markdown(frame, path, *, stamp, argv, wall):
         lines.append(
             f"| {family} | {design} | {len(sub)} | {rho:.2f} ({sub.spearman.min():.2f})"
             f" | {int(sub.good_pick.sum())} / {len(sub)} | "
-            f"{sub.pick_ratio.median():.3g} ({sub.pick_ratio.max():.3g}) | {met} |"
+            f"{sub.pick_ratio.median():.3g} ({sub.pick_ratio.max():.3g}) | "
+            f"{np.log10(sub.pick_ratio).mean():.2f} | {met} |"
         )
     lines.append("")
     text = "\n".join(lines)

@@ -520,7 +520,10 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         The directions ``v_hat`` come from the learner's own step 1, so two
         learners with different step-1 models are measured with different
         rulers: compare settings of one model with it (an anchor weight, a
-        ridge), not model classes (``docs/settings.md``).
+        ridge), not model classes (``docs/settings.md``). Held-out task
+        spaces score at very different levels; ``GridSearchCV(scoring=
+        neg_log_inconsistency_scorer)`` (:mod:`sklearn_nullspace.metrics`)
+        combines them by their geometric mean error instead of the mean score.
 
         Parameters
         ----------
