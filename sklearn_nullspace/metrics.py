@@ -21,7 +21,7 @@ constraint.
 
 ``neg_log_inconsistency_scorer`` is a scorer for ``GridSearchCV``: minus the
 log of a fold's relative inconsistency ``1 - estimator.score``, so that the
-search's mean over folds is the log of their geometric mean.
+search's mean over folds is minus the log of their geometric mean.
 """
 
 import numpy as np
