@@ -394,6 +394,24 @@ def test_bench_model_selection_smoke(tmp_path):
     _assert_stamped(before, bench, md, [tmp_path / "model_selection.csv"])
 
 
+def test_bench_step1_seeds_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_step1_seeds.py")
+    before = bench.source_stamp()
+    frame = bench.main(
+        ["--families", "planar2", "--n-instances", "1", "--trajectories", "4"]
+        + ["--out-dir", str(tmp_path)]
+    )
+    # every task space fitted with the own seed and the three others
+    per_space = frame.groupby("task_space").seed.nunique()
+    assert (per_space == 1 + len(bench.OTHER_SEEDS)).all()
+    assert frame.groupby("task_space").own_seed.sum().eq(1).all()
+    summary = bench.summarise(frame)
+    # the best seed is never worse than the own one
+    assert (summary.best_E_ns <= summary.own_E_ns).all()
+    md = (tmp_path / "step1_seeds.md").read_text()
+    _assert_stamped(before, bench, md, [tmp_path / "step1_seeds.csv"])
+
+
 def test_bench_smoothing_smoke(tmp_path):
     bench = _load_script(BENCHMARKS / "bench_smoothing.py")
     before = bench.source_stamp()
