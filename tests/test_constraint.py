@@ -489,6 +489,7 @@ def test_two_step_learns_the_projections_and_a_better_policy(kuka):
     assert cpe < 1e-2 and cpe_plain > 5 * cpe
 
 
+@pytest.mark.slow  # 20 s: a 100-RBF constraint fit on the 7-DOF arm
 def test_a_rich_policy_model_needs_many_samples(kuka):
     # 400 samples per task space: 100 RBFs per group follow the task motion
     # and tilt the rows (docs/constraints.md); the default 30 do not.
