@@ -70,3 +70,19 @@ def commit_line(stamp):
 def png_metadata(stamp, script):
     """``metadata`` for ``Figure.savefig`` of a PNG written by ``script``."""
     return {"Source": f"sklearn_nullspace {script} at commit {stamp}"}
+
+
+def save_run(frame, out_dir, name, write_markdown, *, stamp, argv, wall):
+    """Write a run's ``<name>.csv`` (stamped) and ``<name>.md``; print the md.
+
+    ``write_markdown(frame, path, stamp=, argv=, wall=)`` renders the md and
+    returns its text, which is returned here too.
+    """
+    frame.insert(0, "commit", stamp)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(out_dir / f"{name}.csv", index=False)
+    text = write_markdown(
+        frame, out_dir / f"{name}.md", stamp=stamp, argv=argv, wall=wall
+    )
+    print(text)
+    return text

@@ -57,11 +57,11 @@ from sklearn_nullspace import (
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
-from sklearn_nullspace.metrics import unconstrained_policy_error
+from sklearn_nullspace.metrics import _neg_log_error, unconstrained_policy_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_generalisation as gen  # noqa: E402
-from _common import commit_line, source_stamp  # noqa: E402
+from _common import commit_line, save_run, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
 STEP1_RBFS = (16, 36)
@@ -106,7 +106,7 @@ def _cv_scores(learner, design, X, U, groups, trajectory):
     results = search.cv_results_
     splits = np.array([results[k] for k in results if k.startswith("split")])
     # what scoring=neg_log_inconsistency_scorer gives on the same folds
-    log = -np.log(np.maximum(1.0 - splits, np.finfo(float).eps)).mean(axis=0)
+    log = _neg_log_error(splits).mean(axis=0)
     return results["params"], {"": results["mean_test_score"], LOG: log}
 
 
@@ -243,17 +243,15 @@ def main(argv=None):
         for i in range(args.n_instances)
     )
     frame = pd.DataFrame([row for rows in results for row in rows])
-    frame.insert(0, "commit", stamp)
-    args.out_dir.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(args.out_dir / "model_selection.csv", index=False)
-    text = write_markdown(
+    text = save_run(
         frame,
-        args.out_dir / "model_selection.md",
+        args.out_dir,
+        "model_selection",
+        write_markdown,
         stamp=stamp,
         argv=argv,
         wall=time.perf_counter() - start,
     )
-    print(text)
     return frame, text
 
 

@@ -41,7 +41,7 @@ from sklearn_nullspace.metrics import nullspace_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_generalisation as gen  # noqa: E402
-from _common import commit_line, source_stamp  # noqa: E402
+from _common import commit_line, save_run, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3")
 OTHER_SEEDS = (1, 2, 3)
@@ -153,17 +153,15 @@ def main(argv=None):
         for f, i, n in jobs
     )
     frame = pd.DataFrame([row for rows in results for row in rows])
-    frame.insert(0, "commit", stamp)
-    args.out_dir.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(args.out_dir / "step1_seeds.csv", index=False)
-    text = write_markdown(
+    save_run(
         frame,
-        args.out_dir / "step1_seeds.md",
+        args.out_dir,
+        "step1_seeds",
+        write_markdown,
         stamp=stamp,
         argv=argv,
         wall=time.perf_counter() - start,
     )
-    print(text)
     return frame
 
 

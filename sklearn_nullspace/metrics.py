@@ -400,6 +400,13 @@ def subspace_error(N_true, N_pred, *, sample_weight=None):
     return float(np.average(sq_err, weights=w))
 
 
+def _neg_log_error(score):
+    """``-log(1 - score)``, with ``1 - score`` clipped at eps (elementwise)."""
+    # below eps, 1 - score is the score's round-off: every such fold ties
+    error = 1.0 - np.asarray(score, dtype=np.float64)
+    return -np.log(np.maximum(error, np.finfo(float).eps))
+
+
 class _NegLogInconsistencyScorer:
     """``-log(max(1 - estimator.score(X, y, ...), eps))``: see the instance."""
 
@@ -407,11 +414,10 @@ class _NegLogInconsistencyScorer:
         params = {} if groups is None else {"groups": groups}
         if sample_weight is not None:
             params["sample_weight"] = sample_weight
-        error = 1.0 - float(estimator.score(X, y, **params))
-        if not np.isfinite(error):
-            raise ValueError(f"the estimator's score is not finite ({1.0 - error}).")
-        # below eps, 1 - score is the score's round-off: every such fold ties
-        return -float(np.log(max(error, np.finfo(float).eps)))
+        score = float(estimator.score(X, y, **params))
+        if not np.isfinite(score):
+            raise ValueError(f"the estimator's score is not finite ({score}).")
+        return float(_neg_log_error(score))
 
     def get_metadata_routing(self):
         # A scorer asks for what its estimator's score needs (scikit-learn
