@@ -20,6 +20,11 @@ directions do not turn, every rule uses its GCV choice):
   their geometric mean, and the largest ridge whose combined error is
   within ``(1 + t)`` of the best one's: ``ConstraintConsistentPolicyCV(
   tolerance=t)``, for ``t`` in 0, 0.25 (the default, ``"auto"``) and 0.5;
+- ``geometric, level margin``: margin 0.5 where the best combined error
+  exceeds ``LEVEL_THRESHOLD`` (0.1: the folds' errors sit on step 1's
+  error floor, which a stronger ridge does not raise), else 0 (the folds
+  see the ridge's effect, so the best error is trusted). Found in a probe
+  on instances 0-39; ``--start 40`` is its confirmation set;
 - ``geometric, 1 s.e.``: the same errors, the largest ridge whose mean
   log error is within one standard error (over the folds) of the best
   one's mean, the one-standard-error rule of cross-validated lasso fits;
@@ -72,6 +77,8 @@ from _common import commit_line, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
 MARGINS = (0.0, 0.25, 0.5)
+LEVEL = "geometric, level margin"
+LEVEL_THRESHOLD = 0.1
 BEFORE = "mean score"
 SE = "geometric, 1 s.e."
 PAIRED_SE = "geometric, paired 1 s.e."
@@ -99,6 +106,13 @@ def _standard_error_choices(cv):
         SE: float(ALPHAS[mean <= mean[best] + spread].max()),
         PAIRED_SE: float(ALPHAS[mean - mean[best] <= paired].max()),
     }
+
+
+def _level_margin_choice(cv):
+    """The level-dependent margin (module docstring) on a fitted CV's folds."""
+    combined = 1.0 - cv.cv_results_["mean_test_score"]
+    margin = 0.5 if combined.min() > LEVEL_THRESHOLD else 0.0
+    return float(ALPHAS[combined <= (1.0 + margin) * combined.min()].max())
 
 
 def _mean_score_choice(X, V, groups, seed, layout):
@@ -142,9 +156,10 @@ def run_instance(family, instance, noise, seed, sizes):
         else _mean_score_choice(X, V, g, model_seed, path[0].basis_)
     )
     if uses_gcv:
-        chosen.update({SE: cv.alpha_, PAIRED_SE: cv.alpha_})
+        chosen.update({SE: cv.alpha_, PAIRED_SE: cv.alpha_, LEVEL: cv.alpha_})
     else:
         chosen.update(_standard_error_choices(cv))
+        chosen[LEVEL] = _level_margin_choice(cv)
     chosen["step1_best"] = float(ALPHAS[int(np.argmin(errors))])
     index = {float(a): i for i, a in enumerate(ALPHAS)}
     return [
@@ -161,7 +176,7 @@ def run_instance(family, instance, noise, seed, sizes):
 
 
 def write_markdown(frame, path, *, stamp, wall, argv, start):
-    rules = [BEFORE] + [_geometric(m) for m in MARGINS] + [SE, PAIRED_SE]
+    rules = [BEFORE] + [_geometric(m) for m in MARGINS] + [LEVEL, SE, PAIRED_SE]
     rules.append("step1_best")
     lines = [
         "# Choosing step 2's ridge from the held-out task spaces",

@@ -340,7 +340,8 @@ def test_bench_ridge_rules_smoke(tmp_path):
         + ["--n-trajectories", "6", "--n-steps", "15", "--out-dir", str(tmp_path)]
     )
     rules = [bench.BEFORE] + [bench._geometric(m) for m in bench.MARGINS]
-    assert set(frame.rule) == set(rules) | {bench.SE, bench.PAIRED_SE, "step1_best"}
+    extra = {bench.LEVEL, bench.SE, bench.PAIRED_SE, "step1_best"}
+    assert set(frame.rule) == set(rules) | extra
     # the best ridge of the grid, judged on the truth, is never beaten
     for _, part in frame.groupby("family"):
         best = part.set_index("rule").nUPE_heldout
@@ -368,6 +369,20 @@ def test_bench_ridge_rules_smoke(tmp_path):
     assert logs[:, 2].mean() - logs[:, 1].mean() <= spread
     assert logs[:, 2].mean() - logs[:, 1].mean() > paired[2]
     assert chosen == {bench.SE: 1e-2, bench.PAIRED_SE: 1e-4}
+    # the level rule: margin 0 below the threshold, 0.5 above it
+    saved, bench.ALPHAS = bench.ALPHAS, np.array([1e-6, 1e-4, 1e-2, 1.0])
+    try:
+        low = np.array([1e-3, 1.1e-3, 1.4e-3, 1e-1])
+        high = 0.1 + low * 100
+        picks = [
+            bench._level_margin_choice(
+                SimpleNamespace(cv_results_={"mean_test_score": 1 - combined})
+            )
+            for combined in (low, high)
+        ]
+    finally:
+        bench.ALPHAS = saved
+    assert picks == [1e-6, 1e-2]
     csv = tmp_path / "ridge_rules_0.csv"
     _assert_stamped(before, bench, (tmp_path / "ridge_rules_0.md").read_text(), [csv])
 
