@@ -104,7 +104,10 @@ Usage::
         --n-instances 2 --noise 0 --n-trajectories 10 --n-steps 10 --out-dir /tmp/b
 
 (``--n-trajectories`` and ``--n-steps`` override every family's size, for
-smoke runs.)
+smoke runs.) The score's targets (the issue's item 4) come from
+``bench_model_selection.py``'s CSV (``--model-selection``, default its file
+in ``benchmarks/results``): that bench's grid costs some 20 fits per
+instance, too many to repeat at this bench's sizes.
 
 Writes ``generalisation.csv`` (one row per family x instance x noise x
 method), ``generalisation.md`` (a table per family, also printed) and
@@ -592,8 +595,12 @@ FAMILY_NOTES = {
 }
 
 
-def write_markdown(frame, path, *, stamp, sizes, wall, argv):
-    """The report: an overview, then one table per family."""
+def write_markdown(frame, path, *, stamp, sizes, wall, argv, model_selection=None):
+    """The report: an overview, one table per family, the targets.
+
+    ``model_selection``: the frame of ``bench_model_selection.py``'s CSV, for
+    the item-4 targets (None: the section says where to get them).
+    """
     families = [f for f in FAMILIES if f in set(frame.family)]
     noises = sorted(frame.noise.unique())
     n_instances = frame.groupby("family").instance.nunique()
@@ -674,6 +681,7 @@ def write_markdown(frame, path, *, stamp, sizes, wall, argv):
                 f"- `{method}`: " + ", ".join(f"{a:.0e} ({n})" for a, n in rel.items())
             )
     lines += ["", *task_space_lines(frame), "", *target_lines(frame)]
+    lines += ["", *model_selection_lines(model_selection)]
     lines.append("")
     text = "\n".join(lines)
     path.write_text(text)
@@ -756,6 +764,57 @@ def target_lines(frame):
             + " |"
         )
     return lines + _constraint_target_lines(frame)
+
+
+#: the fold design and scoring ``docs/model-selection.md`` recommends
+RECOMMENDED_DESIGN = "task spaces, log"
+
+
+def model_selection_lines(frame):
+    """Item 4's targets, from ``bench_model_selection.py``'s results.
+
+    That bench fits a grid of settings per instance under two fold designs,
+    some 20 fits per instance: too costly to repeat here at this bench's
+    sizes, so its own run (stamped with its commit and sizes) is read.
+    """
+    lines = [
+        "## Targets of the score (from `bench_model_selection.py`)",
+        "",
+    ]
+    if frame is None:
+        return lines + [
+            "No `model_selection.csv` given (`--model-selection`): run "
+            "`python benchmarks/bench_model_selection.py` first.",
+        ]
+    import bench_model_selection
+
+    summary = bench_model_selection.summarise(frame)
+    commits = ", ".join(f"`{c}`" for c in sorted(set(frame.commit.astype(str))))
+    lines += [
+        f"Read from that bench's CSV (commit {commits}; its sizes and grid are "
+        "in its own report, `model_selection.md`). Per family, the design the "
+        f"guide recommends (`{RECOMMENDED_DESIGN}`) and the plain score on the "
+        "same folds: the median Spearman correlation between the CV score "
+        "and minus the true nUPE on fresh data (target at least 0.8) and the "
+        "instances whose pick's true nUPE is at most max(1.5x the grid's "
+        "best, best + 1e-3) (target at least 80 %).",
+        "",
+        "| family | design | instances | Spearman median | good picks | targets |",
+        "|---|---|---|---|---|---|",
+    ]
+    for family in [f for f in FAMILIES if f in set(summary.family)]:
+        for design in (RECOMMENDED_DESIGN, "task spaces"):
+            sub = summary[(summary.family == family) & (summary.design == design)]
+            if sub.empty:
+                continue
+            rho, good = sub.spearman.median(), sub.good_pick.mean()
+            met = "met" if rho >= 0.8 and good >= 0.8 else "NOT met"
+            lines.append(
+                f"| {family} | {design} | {len(sub)} | {rho:.2f} | "
+                f"{int(sub.good_pick.sum())} / {len(sub)} ({100 * good:.0f} %) "
+                f"| {met} |"
+            )
+    return lines
 
 
 def _constraint_target_lines(frame):
@@ -851,6 +910,12 @@ def main(argv=None):
     parser.add_argument(
         "--n-steps", type=int, default=None, help="steps per trajectory (default: 40)"
     )
+    parser.add_argument(
+        "--model-selection",
+        type=Path,
+        default=Path(__file__).parent / "results" / "model_selection.csv",
+        help="bench_model_selection.py's CSV, for the score's targets",
+    )
     args = parser.parse_args(argv)
     argv = list(sys.argv[1:] if argv is None else argv)
     sizes = instance_sizes(args.n_trajectories, args.n_steps)
@@ -887,6 +952,11 @@ def main(argv=None):
         sizes=sizes,
         wall=wall,
         argv=argv,
+        model_selection=(
+            pd.read_csv(args.model_selection)
+            if args.model_selection.is_file()
+            else None
+        ),
     )
     write_figure(frame, args.out_dir / "generalisation.png", stamp=stamp)
     print(text)

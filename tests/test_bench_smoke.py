@@ -291,6 +291,8 @@ def test_bench_generalisation_smoke(tmp_path):
     assert "| noise | method | nUPE held-out |" in text and "beats direct" in text
     assert "## By the number of task spaces" in text and "## Targets" in text
     assert " nan " not in text.lower()
+    # the default CSV of bench_model_selection.py is read into the targets
+    assert "## Targets of the score" in text and "| toy | task spaces, log |" in text
     stamp = _assert_stamped(before, bench, text, [csv])
     from PIL import Image
 
@@ -458,6 +460,32 @@ def test_bench_smoothing_smoke(tmp_path):
     assert "| planar2 | 0.001 |" in text and "log10" in text and "old weight" in text
     csv = tmp_path / "smoothing.csv"
     _assert_stamped(before, bench, (tmp_path / "smoothing.md").read_text(), [csv])
+
+
+def test_generalisation_reads_the_score_targets():
+    bench = _load_script(BENCHMARKS / "bench_generalisation.py")
+    assert "run `python benchmarks/bench_model_selection.py`" in "\n".join(
+        bench.model_selection_lines(None)
+    )
+    # two instances: one ranks as the truth does, one in reverse
+    true = [0.1, 0.2, 0.4]
+    frame = pd.DataFrame(
+        dict(
+            commit="abc",
+            family="toy",
+            instance=np.repeat([0, 1], 3),
+            design="task spaces, log",
+            score=[3.0, 2.0, 1.0] + [1.0, 2.0, 3.0],
+            nUPE_fresh=true + true,
+        )
+    )
+    text = "\n".join(bench.model_selection_lines(frame))
+    # Spearman 1 and -1 (median 0); the second pick is 4x the best
+    assert "| toy | task spaces, log | 2 | 0.00 | 1 / 2 (50 %) | NOT met |" in text
+    assert "`abc`" in text
+    frame.loc[frame.instance == 1, "score"] = [3.0, 2.0, 1.0]
+    text = "\n".join(bench.model_selection_lines(frame))
+    assert "| toy | task spaces, log | 2 | 1.00 | 2 / 2 (100 %) | met |" in text
 
 
 def test_compare_generalisation_pairs_instances(tmp_path):
