@@ -85,9 +85,21 @@ _MIN_WEIGHT = 1e-6
 # direction, above what step 1's errors give a constant constraint on
 # noise-free data.
 _TURNING_SPREAD = 1e-3
-# ConstraintConsistentPolicyCV's margin of ties for step 1's components:
-# chosen on bench_generalisation's instances (docs/settings.md).
-_COMPONENT_TOLERANCE = 0.25
+# ConstraintConsistentPolicyCV's margin of ties for step 1's components
+# (tolerance="auto"): where the best combined held-out error is above
+# _FLOOR_LEVEL, the folds sit on step 1's error floor and the strongest ridge
+# within _FLOOR_TOLERANCE of the best wins; below it, the best. Chosen on
+# bench_generalisation's instances 0-39, confirmed on 40-59
+# (docs/settings.md).
+_FLOOR_LEVEL = 0.1
+_FLOOR_TOLERANCE = 0.5
+
+
+def _auto_tolerance(best_error, projected):
+    """The margin of ``tolerance="auto"`` for a best combined error."""
+    if projected:
+        return 0.0
+    return _FLOOR_TOLERANCE if best_error > _FLOOR_LEVEL else 0.0
 
 
 def consistent_least_squares(
@@ -857,10 +869,10 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
     1e-2 then count alike in relative terms, where an arithmetic mean of
     the scores would listen only to the worst. Ridges whose combined error
     is within ``tolerance`` of the best one's are ties, and the strongest of
-    them is chosen: step 1's own errors in the held-out components put a
-    floor under every candidate's error, and below that floor the folds
-    cannot tell the ridges apart, while the weakly constrained directions
-    still want the prior (``docs/settings.md`` has the measurements).
+    them is chosen: where step 1's own errors in the held-out components
+    put a high floor under every candidate's error, the folds cannot tell
+    the ridges apart below it, while the weakly constrained directions still
+    want the prior (``docs/settings.md`` has the measurements).
 
     Parameters
     ----------
@@ -895,11 +907,14 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         Relative margin of the ties above: the largest of ``alphas`` whose
         combined held-out error is at most ``(1 + tolerance)`` times the
         best one's is chosen; 0 picks the best error (the largest among
-        exact ties). ``"auto"``: 0.25 for step 1's components (no
-        ``projections``), whose errors put the floor under the folds'
-        errors; 0 with ``projections``, where the targets carry no such
-        error and a held-out difference of 1 % can be a factor of 20 in
-        the policy (``tests/test_policy_cv.py``). Not used with GCV.
+        exact ties). ``"auto"``, for step 1's components (no
+        ``projections``): 0.5 where the best combined error is above 0.1,
+        so that step 1's errors put a floor under the folds' errors and
+        hide the ridges' differences, and 0 below it, where the folds
+        resolve them; 0 with ``projections``, where the targets carry no
+        such error and a held-out difference of 1 % can be a factor of 20
+        in the policy (``tests/test_policy_cv.py``). Give a number to fix
+        the margin. Not used with GCV.
 
     Attributes
     ----------
@@ -1037,7 +1052,7 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
             mean = 1.0 - combined
             tolerance = self.tolerance
             if tolerance == "auto":
-                tolerance = _COMPONENT_TOLERANCE if N is None else 0.0
+                tolerance = _auto_tolerance(combined.min(), N is not None)
             tied = np.flatnonzero(combined <= (1.0 + tolerance) * combined.min())
             results = {f"split{i}_test_score": s for i, s in enumerate(scores)}
             results.update(std_test_score=np.nanstd(scores, axis=0))

@@ -67,9 +67,10 @@ def test_scores_are_the_held_out_task_spaces_by_hand(three_spaces, model):
     # one minus the geometric mean of the folds' relative errors
     combined = np.prod(1 - scores, axis=0) ** (1 / 3)
     assert_allclose(cv.cv_results_["mean_test_score"], 1 - combined)
-    # the strongest ridge within tolerance ("auto": 0.25 for components) of
-    # the best combined error
-    best = max(j for j in range(len(ALPHAS)) if combined[j] <= 1.25 * combined.min())
+    # the strongest ridge within tolerance of the best combined error ("auto"
+    # for components: 0 where the best is at most 0.1, as on these exact ones)
+    assert combined.min() <= 0.1
+    best = max(j for j in range(len(ALPHAS)) if combined[j] == combined.min())
     assert cv.alpha_ == ALPHAS[best]
     assert cv.best_score_ == pytest.approx(1 - combined[best])
 
@@ -90,6 +91,25 @@ def test_tolerance_trades_the_best_held_out_error_for_a_stronger_ridge(three_spa
     assert_allclose(
         loose.cv_results_["mean_test_score"], strict.cv_results_["mean_test_score"]
     )
+
+
+@pytest.mark.parametrize("noise", [0.1, 1.0])
+def test_auto_tolerance_follows_the_folds_error_level(three_spaces, noise):
+    # "auto": margin 0.5 where the best combined held-out error is above 0.1
+    # (step 1's errors put a floor under the folds'), 0 below; noise of the
+    # components' own size raises the floor above 0.1
+    X, V, g, _ = three_spaces
+    V = V + noise * V.std() * np.random.default_rng(0).standard_normal(V.shape)
+    alphas = 10.0 ** np.arange(-10, 2, 0.5)
+    auto = ConstraintConsistentPolicyCV(_basis(), alphas=alphas).fit(X, V, g)
+    errors = 1 - auto.cv_results_["mean_test_score"]
+    above = noise == 1.0
+    assert (errors.min() > 0.1) == above
+    margin, other = (0.5, 0.0) if above else (0.0, 0.5)
+    admitted = alphas[errors <= (1 + margin) * errors.min()]
+    assert auto.alpha_ == admitted.max()
+    # the other margin would pick another ridge here
+    assert clone(auto).set_params(tolerance=other).fit(X, V, g).alpha_ != auto.alpha_
 
 
 def test_relative_penalty_is_the_mean_eigenvalue(three_spaces):
