@@ -19,12 +19,14 @@ directions do not turn, every rule uses its GCV choice):
   samples weighted by ``||v||^2`` as the fit weights its own) combined by
   their geometric mean, and the largest ridge whose combined error is
   within ``(1 + t)`` of the best one's: ``ConstraintConsistentPolicyCV(
-  tolerance=t)``, for ``t`` in 0, 0.25 (the default, ``"auto"``) and 0.5;
+  tolerance=t)``, for ``t`` in 0, 0.25 (the default until commit e98b606)
+  and 0.5;
 - ``geometric, level margin``: margin 0.5 where the best combined error
   exceeds ``LEVEL_THRESHOLD`` (0.1: the folds' errors sit on step 1's
   error floor, which a stronger ridge does not raise), else 0 (the folds
-  see the ridge's effect, so the best error is trusted). Found in a probe
-  on instances 0-39; ``--start 40`` is its confirmation set;
+  see the ridge's effect, so the best error is trusted): the default
+  (``tolerance="auto"``) since commit e98b606. Found in a probe on
+  instances 0-39; ``--start 40`` is its confirmation set;
 - ``geometric, 1 s.e.``: the same errors, the largest ridge whose mean
   log error is within one standard error (over the folds) of the best
   one's mean, the one-standard-error rule of cross-validated lasso fits;
