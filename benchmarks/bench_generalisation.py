@@ -808,7 +808,7 @@ def model_selection_lines(frame):
             if sub.empty:
                 continue
             rho, good = sub.spearman.median(), sub.good_pick.mean()
-            met = "met" if rho >= 0.8 and good >= 0.8 else "NOT met"
+            met = "met" if bench_model_selection.targets_met(sub) else "NOT met"
             lines.append(
                 f"| {family} | {design} | {len(sub)} | {rho:.2f} | "
                 f"{int(sub.good_pick.sum())} / {len(sub)} ({100 * good:.0f} %) "

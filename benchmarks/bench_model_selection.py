@@ -176,6 +176,12 @@ def summarise(frame):
     return pd.DataFrame(out)
 
 
+def targets_met(summary):
+    """Item 4's targets on one family x design of :func:`summarise`: median
+    Spearman correlation and the fraction of good picks both at least 0.8."""
+    return bool(summary.spearman.median() >= 0.8 and summary.good_pick.mean() >= 0.8)
+
+
 def write_markdown(frame, path, *, stamp, argv, wall):
     summary = summarise(frame)
     lines = [
@@ -201,8 +207,8 @@ def write_markdown(frame, path, *, stamp, argv, wall):
         "|---|---|---|---|---|---|---|---|",
     ]
     for (family, design), sub in summary.groupby(["family", "design"], sort=False):
-        rho, good = sub.spearman.median(), sub.good_pick.mean()
-        met = "met" if rho >= 0.8 and good >= 0.8 else "NOT met"
+        rho = sub.spearman.median()
+        met = "met" if targets_met(sub) else "NOT met"
         lines.append(
             f"| {family} | {design} | {len(sub)} | {rho:.2f} ({sub.spearman.min():.2f})"
             f" | {int(sub.good_pick.sum())} / {len(sub)} | "
