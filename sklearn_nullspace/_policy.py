@@ -85,6 +85,32 @@ _MIN_WEIGHT = 1e-6
 # direction, above what step 1's errors give a constant constraint on
 # noise-free data.
 _TURNING_SPREAD = 1e-3
+# Spread below which a task space's directions are constant to round-off: a
+# constant constraint with a one-dimensional nullspace fitted exactly, such
+# as a task on a fixed combination of joints (a planar arm's orientation).
+_CONSTANT_SPREAD = 1e-8
+
+
+def _two_spaces_held_out(spreads):
+    """Which of two task spaces ``cv=None`` holds out (no projections).
+
+    A fold trained on a task space whose directions turn sees the policy
+    along every direction, so its held-out score measures the prior; a fold
+    trained on a constant constraint sees one direction and rewards a ridge
+    that crushes the rest. Both turning: hold out each (indices ``[0, 1]``).
+    One turning and the other constant to round-off: hold out the constant
+    one only. Otherwise (``[]``: GCV) a "turning" spread may be step 1's
+    error on a constant constraint.
+    """
+    turning = [s > _TURNING_SPREAD for s in spreads]
+    if all(turning):
+        return [0, 1]
+    exact = [s < _CONSTANT_SPREAD for s in spreads]
+    if any(turning) and any(exact):
+        return [exact.index(True)]
+    return []
+
+
 # ConstraintConsistentPolicyCV's margin of ties for step 1's components
 # (tolerance="auto"): where the best combined held-out error is above
 # _FLOOR_LEVEL, the folds sit on step 1's error floor and the strongest ridge
@@ -895,7 +921,11 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         other directions are seen elsewhere and holding one out works. So
         with two task spaces the folds are used when, in both, the
         directions of ``y`` spread: more than 1e-3 of their energy off
-        their dominant direction (about 2 degrees). Otherwise the ridge is
+        their dominant direction (about 2 degrees). Where they spread in
+        one and are constant to round-off (below 1e-8) in the other, a
+        constant constraint fitted exactly (a task on a fixed combination
+        of joints beside a Cartesian one), only the constant one is held
+        out (``n_splits_`` is 1). Otherwise the ridge is
         chosen among ``alphas`` by generalised cross-validation (closed
         form; summed over the local models). ``n_splits_`` says which
         (``docs/settings.md`` has the measurements). An int:
@@ -1089,12 +1119,14 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
             if len(labels) == 2 and not projected:
                 # Holding one of two out identifies nothing off the trained
                 # task space's directions unless its constraint turns.
-                turning = all(
-                    direction_spread(V[groups == label]) > _TURNING_SPREAD
-                    for label in labels
-                )
-                if not turning:
-                    return []
+                spreads = [direction_spread(V[groups == label]) for label in labels]
+                return [
+                    (
+                        np.flatnonzero(groups != labels[i]),
+                        np.flatnonzero(groups == labels[i]),
+                    )
+                    for i in _two_spaces_held_out(spreads)
+                ]
             return list(LeaveOneGroupOut().split(X, V, groups))
         if isinstance(self.cv, numbers.Integral):
             return list(GroupKFold(n_splits=self.cv).split(X, V, groups))

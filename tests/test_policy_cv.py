@@ -5,7 +5,7 @@ import pytest
 from conftest import make_attractor_demos
 from numpy.testing import assert_allclose
 from sklearn.base import clone
-from sklearn.model_selection import GroupKFold, LeaveOneGroupOut
+from sklearn.model_selection import GroupKFold, GroupShuffleSplit, LeaveOneGroupOut
 
 from sklearn_nullspace import (
     ConstraintConsistentPolicy,
@@ -17,7 +17,7 @@ from sklearn_nullspace import (
     TwoStepNullspaceLearner,
     select_policy_alpha,
 )
-from sklearn_nullspace._policy import direction_spread
+from sklearn_nullspace._policy import _two_spaces_held_out, direction_spread
 from sklearn_nullspace.datasets import make_planar_arm
 from sklearn_nullspace.metrics import unconstrained_policy_error
 
@@ -305,6 +305,14 @@ def test_two_task_spaces_hold_out_where_the_constraints_turn(three_spaces):
         arm.X, arm.ns, arm.groups
     )
     assert turning.n_splits_ == 2
+    # the orientation task of a 2-link arm is a constant constraint, exact
+    # to round-off: only it is held out, from a fit on the turning one
+    arm = make_planar_arm(8, 20, task_spaces=["theta", "y"], link_lengths=(1.0, 0.8))
+    assert direction_spread(arm.ns[arm.groups == "theta"]) < 1e-8
+    one = ConstraintConsistentPolicyCV(RBFFeatures(30, random_state=0)).fit(
+        arm.X, arm.ns, arm.groups
+    )
+    assert one.n_splits_ == 1
     d = make_attractor_demos(angles=(0.3, 1.4))
     projected = ConstraintConsistentPolicyCV(_basis(), alphas=ALPHAS).fit(
         d["X"], d["U"], d["groups"], projections=d["N"]
@@ -315,6 +323,42 @@ def test_two_task_spaces_hold_out_where_the_constraints_turn(three_spaces):
         _basis(), alphas=ALPHAS, cv=LeaveOneGroupOut()
     ).fit(X, V, g)
     assert forced.n_splits_ == 2
+
+
+def test_which_of_two_task_spaces_is_held_out():
+    # spreads: above 1e-3 turning, below 1e-8 constant to round-off
+    assert _two_spaces_held_out([1e-2, 5e-3]) == [0, 1]
+    assert _two_spaces_held_out([1e-13, 5e-3]) == [0]
+    assert _two_spaces_held_out([5e-3, 0.0]) == [1]
+    # a constant constraint with step 1's errors may look like a turning one
+    assert _two_spaces_held_out([5e-4, 5e-3]) == []
+    assert _two_spaces_held_out([1e-12, 1e-10]) == []
+
+
+def test_a_joint_task_beside_a_cartesian_one_gets_a_held_out_ridge():
+    # A 2-link arm under its orientation (a constant constraint) and y:
+    # GCV on step 1's components picks no ridge; holding the orientation
+    # task out, from a fit on y, picks one (docs/settings.md, two task
+    # spaces), judged on held-out trajectories
+    arm = make_planar_arm(
+        20, 40, task_spaces=["theta", "y"], link_lengths=(1.0, 0.8), random_state=0
+    )
+    train, test = next(
+        GroupShuffleSplit(1, test_size=0.2, random_state=0).split(
+            arm.X, groups=arm.trajectory
+        )
+    )
+    X, g = arm.X[train], arm.groups[train]
+    V = NullspaceComponentRegressor(random_state=0).fit(X, arm.U[train], groups=g)
+    V = V.predict(X, groups=g)
+    held = ConstraintConsistentPolicyCV(random_state=0).fit(X, V, g)
+    gcv = ConstraintConsistentPolicyCV(random_state=0).fit(X, V, np.zeros(len(X)))
+    assert held.n_splits_ == 1 and gcv.n_splits_ == 0
+    errors = [
+        unconstrained_policy_error(arm.pi[test], p.predict(arm.X[test]))
+        for p in (held, gcv)
+    ]
+    assert errors[0] < errors[1] / 5
 
 
 def test_a_pipeline_ending_in_the_cv_policy_gets_the_groups():
