@@ -508,3 +508,21 @@ def test_compare_generalisation_pairs_instances(tmp_path):
     assert_allclose(row["mean_log10"], np.log10(1.05) / 3)
     assert (row["better"], row["worse"]) == (1, 1)  # 5 % is not moved
     assert row["new_median"] == 1.05
+
+
+def test_bench_two_task_spaces_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_two_task_spaces.py")
+    before = bench.source_stamp()
+    text = bench.main(
+        ["--families", "planar2", "--n-instances", "12", "--noise", "0"]
+        + ["--n-trajectories", "8", "--n-steps", "10", "--out-dir", str(tmp_path)]
+    )
+    frame = pd.read_csv(tmp_path / "two_task_spaces.csv")
+    assert set(frame.rule) == set(bench.RULES) and len(frame.instance.unique()) >= 1
+    for _, part in frame.groupby("instance"):
+        err = part.set_index("rule").nUPE_heldout
+        # the truth's pick bounds every rule; the rule before is one of two
+        assert (err >= err["step1_best"]).all() and np.isfinite(err).all()
+        assert err["both turn"] in (err["gcv"], err["hold out both"])
+    assert "| planar2 | 0 |" in text
+    _assert_stamped(before, bench, text, [tmp_path / "two_task_spaces.csv"])
