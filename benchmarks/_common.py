@@ -9,6 +9,10 @@ tracked files other than results had uncommitted changes (:func:`source_stamp`).
 
 The scripts run as ``python benchmarks/<script>.py``, which puts
 ``benchmarks/`` on ``sys.path``, so they import this module as ``_common``.
+The stamp is only true if the package they import is this checkout's: an
+editable install of another checkout (a second git worktree, say) would
+run that one's code, so :func:`source_stamp` refuses to stamp then (run
+with ``PYTHONPATH=<this checkout>``, or install it).
 """
 
 import subprocess
@@ -34,7 +38,16 @@ def source_stamp(repo=REPO):
     stamp : str
         For example ``"f5bb8d0436f6"`` or ``"f5bb8d0436f6-dirty"``, or
         ``"unknown"`` outside a git checkout.
+
+    Raises
+    ------
+    RuntimeError
+        If the imported ``sklearn_nullspace`` lies in another git checkout
+        than ``repo`` (an editable install of another worktree): the stamp
+        would name code that did not run. A package installed into
+        site-packages (not a checkout) cannot be told apart and is trusted.
     """
+    _check_package_is_from(Path(repo).resolve())
 
     def git(*args):
         return subprocess.run(
@@ -60,6 +73,18 @@ def source_stamp(repo=REPO):
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return f"{commit}-dirty" if changed else commit
+
+
+def _check_package_is_from(repo):
+    import sklearn_nullspace
+
+    package_root = Path(sklearn_nullspace.__file__).resolve().parents[1]
+    if (package_root / ".git").exists() and package_root != repo:
+        raise RuntimeError(
+            f"sklearn_nullspace is imported from {package_root}, not from the "
+            f"checkout {repo} whose commit would stamp the results; run with "
+            f"PYTHONPATH={repo} or install this checkout."
+        )
 
 
 def commit_line(stamp):

@@ -526,3 +526,22 @@ def test_bench_two_task_spaces_smoke(tmp_path):
         assert err["both turn"] in (err["gcv"], err["hold out both"])
     assert "| planar2 | 0 |" in text
     _assert_stamped(before, bench, text, [tmp_path / "two_task_spaces.csv"])
+
+
+def test_stamp_refuses_a_package_from_another_checkout(tmp_path):
+    # an editable install of another worktree runs that one's code: the
+    # stamp of this checkout would then name code that did not run
+    common = _load_script(BENCHMARKS / "_common.py")
+    other = tmp_path / "other"
+    (other / "sklearn_nullspace").mkdir(parents=True)
+    (other / ".git").write_text("gitdir: elsewhere\n")
+    (other / "sklearn_nullspace" / "__init__.py").write_text("")
+    fake = SimpleNamespace(__file__=str(other / "sklearn_nullspace" / "__init__.py"))
+    saved = sys.modules["sklearn_nullspace"]
+    sys.modules["sklearn_nullspace"] = fake
+    try:
+        with pytest.raises(RuntimeError, match="imported from .*other"):
+            common.source_stamp()
+    finally:
+        sys.modules["sklearn_nullspace"] = saved
+    assert common.source_stamp() != "unknown"  # this checkout's own package
