@@ -16,6 +16,8 @@ from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
+import sklearn_nullspace
+
 #: Where the runs write by default: ``paper/results`` beside this file.
 RESULTS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 
@@ -33,9 +35,21 @@ def commit_stamp():
 
     Files under ``paper/results`` and ``benchmarks/results`` do not count:
     they are what the runs write, so a run after another would otherwise
-    stamp its files dirty. ``"unknown"`` outside a git checkout.
+    stamp its files dirty. ``"unknown"`` outside a git checkout. Raises
+    ``RuntimeError`` if ``sklearn_nullspace`` is imported from another git
+    checkout (an editable install of another worktree): that one's code,
+    not this checkout's, would have produced the results.
     """
     here = os.path.dirname(os.path.abspath(__file__))
+    root = os.path.dirname(here)
+    package_root = os.path.dirname(os.path.dirname(sklearn_nullspace.__file__))
+    if os.path.exists(os.path.join(package_root, ".git")) and not os.path.samefile(
+        package_root, root
+    ):
+        raise RuntimeError(
+            f"sklearn_nullspace is imported from {package_root}, not from the "
+            f"checkout {root}; run with PYTHONPATH={root}."
+        )
 
     def git(*args):
         return subprocess.run(
