@@ -92,6 +92,16 @@ def commit_line(stamp):
     return f"Commit: `{stamp}`."
 
 
+def produced_by(script, argv, wall):
+    """The start of a report's first paragraph: the command and its wall time.
+
+    ``script`` is the file name under ``benchmarks/``, ``argv`` the run's
+    arguments, ``wall`` its wall time in seconds.
+    """
+    command = f"python benchmarks/{script}" + "".join(f" {a}" for a in argv)
+    return f"Produced by `{command}` (wall time {wall / 60:.1f} min)"
+
+
 def png_metadata(stamp, script):
     """``metadata`` for ``Figure.savefig`` of a PNG written by ``script``."""
     return {"Source": f"sklearn_nullspace {script} at commit {stamp}"}

@@ -159,7 +159,7 @@ from sklearn_nullspace.metrics import (
 )
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import REPO, commit_line, png_metadata, source_stamp  # noqa: E402
+from _common import REPO, commit_line, png_metadata, produced_by, source_stamp  # noqa: E402
 
 # The direct baselines are the paper reproduction's (paper/ is not installed).
 sys.path.insert(0, str(REPO))
@@ -609,9 +609,8 @@ def write_markdown(frame, path, *, stamp, sizes, wall, argv, model_selection=Non
         "",
         commit_line(stamp),
         "",
-        "Produced by `python benchmarks/bench_generalisation.py"
-        + "".join(f" {a}" for a in argv)
-        + f"` (wall time {wall / 60:.1f} min). Every instance is a new random plant "
+        produced_by("bench_generalisation.py", argv, wall)
+        + ". Every instance is a new random plant "
         "and policy (module docstring), fitted with the defaults only (seeded), "
         f"on {100 * (1 - TEST_SIZE):.0f} % of its trajectories; scored at the "
         f"noise-free states of the other {100 * TEST_SIZE:.0f} % (held out whole) "

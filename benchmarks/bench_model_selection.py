@@ -61,7 +61,7 @@ from sklearn_nullspace.metrics import _neg_log_error, unconstrained_policy_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_generalisation as gen  # noqa: E402
-from _common import commit_line, save_run, source_stamp  # noqa: E402
+from _common import commit_line, produced_by, save_run, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
 STEP1_RBFS = (16, 36)
@@ -189,9 +189,8 @@ def write_markdown(frame, path, *, stamp, argv, wall):
         "",
         commit_line(stamp),
         "",
-        "Produced by `python benchmarks/bench_model_selection.py"
-        + "".join(f" {a}" for a in argv)
-        + f"` (wall time {wall / 60:.1f} min); the module docstring has the "
+        produced_by("bench_model_selection.py", argv, wall)
+        + "; the module docstring has the "
         "grid, the fold designs and the instances (those of "
         "`bench_generalisation.py`, no noise). Per family and design: the "
         "median (and minimum) over instances of the Spearman correlation "

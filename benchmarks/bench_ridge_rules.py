@@ -75,7 +75,7 @@ from sklearn_nullspace.metrics import unconstrained_policy_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_generalisation as gen  # noqa: E402
-from _common import commit_line, source_stamp  # noqa: E402
+from _common import commit_line, produced_by, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
 MARGINS = (0.0, 0.25, 0.5)
@@ -185,8 +185,7 @@ def write_markdown(frame, path, *, stamp, wall, argv, start):
         "",
         commit_line(stamp),
         "",
-        f"Produced by `python benchmarks/bench_ridge_rules.py {' '.join(argv)}` "
-        f"(wall time {wall / 60:.1f} min); instances {start}-"
+        produced_by("bench_ridge_rules.py", argv, wall) + f"; instances {start}-"
         f"{start + frame.instance.nunique() - 1} of `bench_generalisation.py` "
         "(module docstring: the rules, the metrics). Held-out-trajectory nUPE; "
         "`vs before`: against `mean score`, the mean log10 ratio and the "

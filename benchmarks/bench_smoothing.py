@@ -52,7 +52,7 @@ from sklearn_nullspace.metrics import nullspace_error, unconstrained_policy_erro
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_generalisation as gen  # noqa: E402
-from _common import commit_line, source_stamp  # noqa: E402
+from _common import commit_line, produced_by, source_stamp  # noqa: E402
 
 SMOOTHINGS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 
@@ -139,9 +139,7 @@ def write_markdown(frame, path, *, stamp, argv, wall, old_weights=None):
         "",
         commit_line(stamp),
         "",
-        "Produced by `python benchmarks/bench_smoothing.py"
-        + "".join(f" {a}" for a in argv)
-        + f"` (wall time {wall / 60:.1f} min); the instances are "
+        produced_by("bench_smoothing.py", argv, wall) + "; the instances are "
         "`bench_generalisation.py`'s (no noise). Per family and weight: the "
         "median (90th percentile) over instances of step 1's E_ns on its "
         "training samples and on the held-out trajectories, of the default "

@@ -41,7 +41,7 @@ from sklearn_nullspace.metrics import nullspace_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_generalisation as gen  # noqa: E402
-from _common import commit_line, save_run, source_stamp  # noqa: E402
+from _common import commit_line, produced_by, save_run, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3")
 OTHER_SEEDS = (1, 2, 3)
@@ -105,9 +105,8 @@ def write_markdown(frame, path, *, stamp, argv, wall):
         "",
         commit_line(stamp),
         "",
-        "Produced by `python benchmarks/bench_step1_seeds.py"
-        + "".join(f" {a}" for a in argv)
-        + f"` (wall time {wall / 60:.1f} min); the module docstring has the "
+        produced_by("bench_step1_seeds.py", argv, wall)
+        + "; the module docstring has the "
         "criteria. Each task space of the generalisation bench's instances "
         "(no noise) fitted alone by the default step 1 with the instance's "
         f"seed and with seeds {', '.join(map(str, OTHER_SEEDS))}.",

@@ -51,7 +51,7 @@ from sklearn_nullspace.metrics import unconstrained_policy_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_generalisation as gen  # noqa: E402
-from _common import commit_line, save_run, source_stamp  # noqa: E402
+from _common import commit_line, produced_by, save_run, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
 RULES = ("default", "both turn", "hold out both", "gcv", "step1_best")
@@ -126,9 +126,8 @@ def write_markdown(frame, path, *, stamp, argv, wall):
         "",
         commit_line(stamp),
         "",
-        "Produced by `python benchmarks/bench_two_task_spaces.py"
-        + "".join(f" {a}" for a in argv)
-        + f"` (wall time {wall / 60:.1f} min); the module docstring has the "
+        produced_by("bench_two_task_spaces.py", argv, wall)
+        + "; the module docstring has the "
         "rules and the instances (every one with two task spaces, of "
         "`bench_generalisation.py`). Held-out-trajectory nUPE: the median per "
         "rule and, in brackets, the mean log10 ratio to `step1_best` (the "
