@@ -796,18 +796,22 @@ def model_selection_lines(frame):
         "same folds: the median Spearman correlation between the CV score "
         "and minus the true nUPE on fresh data (target at least 0.8) and the "
         "instances whose pick's true nUPE is at most max(1.5x the grid's "
-        "best, best + 1e-3) (target at least 80 %).",
+        "best, best + 1e-3) (target at least 80 %). The `, truth` row ranks "
+        "by the held-out rows' true error on the same folds: the ceiling of "
+        "any score on them.",
         "",
         "| family | design | instances | Spearman median | good picks | targets |",
         "|---|---|---|---|---|---|",
     ]
     for family in [f for f in FAMILIES if f in set(summary.family)]:
-        for design in (RECOMMENDED_DESIGN, "task spaces"):
+        for design in (RECOMMENDED_DESIGN, "task spaces", "task spaces, truth"):
             sub = summary[(summary.family == family) & (summary.design == design)]
             if sub.empty:
                 continue
             rho, good = sub.spearman.median(), sub.good_pick.mean()
             met = "met" if bench_model_selection.targets_met(sub) else "NOT met"
+            if design.endswith(bench_model_selection.TRUTH):
+                met = f"ceiling: {met}"
             lines.append(
                 f"| {family} | {design} | {len(sub)} | {rho:.2f} | "
                 f"{int(sub.good_pick.sum())} / {len(sub)} ({100 * good:.0f} %) "

@@ -14,7 +14,13 @@ the same seeds draw the same plants), every setting of a fixed grid is
   each also ``, log``: the same folds ranked by
   ``scoring=neg_log_inconsistency_scorer`` (the mean over folds of
   ``-log(1 - score)``, minus the log of the folds' geometric mean error),
-  computed from the same search's per-fold scores;
+  computed from the same search's per-fold scores; and ``, truth``: the
+  same folds ranked by the held-out rows' *true* nUPE (the policy fitted on
+  the training folds against the plant's policy), combined by the
+  geometric mean like ``, log``. No ground-truth-free score on these folds
+  can rank better than the truth on the same folds, so ``, truth`` is the
+  design's ceiling: where it fails too, the folds differ from the refit,
+  not the score from the truth;
 - refitted on all the training data and judged by its true nUPE on a fresh
   data set of the same plant and policy.
 
@@ -50,6 +56,7 @@ import sklearn
 from scipy.stats import spearmanr
 from sklearn.base import clone
 from sklearn.model_selection import GridSearchCV, GroupKFold
+from sklearn.utils.metadata_routing import MetadataRequest
 
 from sklearn_nullspace import (
     ConstraintConsistentPolicyCV,
@@ -68,6 +75,7 @@ STEP1_RBFS = (16, 36)
 WIDTHS = ("mean_distance", 0.5, 1.0)
 DESIGNS = ("task spaces", "trajectories")
 LOG = ", log"
+TRUTH = ", truth"
 N_TRAJECTORY_FOLDS = 3
 
 
@@ -87,31 +95,65 @@ def _learner(seed):
     )
 
 
-def _cv_scores(learner, design, X, U, groups, trajectory):
-    """Every grid setting's CV score (ParameterGrid order), plain and ``LOG``."""
+class _OwnScore:
+    """Scorer: the estimator's own ``score``, given the task-space labels
+    under the metadata name ``groups_from``."""
+
+    def __init__(self, groups_from):
+        self.groups_from = groups_from
+
+    def __call__(self, estimator, X, y, groups=None):
+        return estimator.score(X, y, groups=groups)
+
+    def get_metadata_routing(self):
+        request = MetadataRequest(owner=type(self).__name__)
+        request.score.add_request(param="groups", alias=self.groups_from)
+        return request
+
+
+class _HeldOutTruth:
+    """Scorer: ``1 -`` the held-out rows' true nUPE (``pi_true``: the plant's
+    policy at those rows), on the scale of the estimator's score."""
+
+    def __call__(self, estimator, X, y, pi_true=None):
+        return 1.0 - unconstrained_policy_error(pi_true, estimator.predict(X))
+
+    def get_metadata_routing(self):
+        request = MetadataRequest(owner=type(self).__name__)
+        request.score.add_request(param="pi_true", alias=True)
+        return request
+
+
+def _cv_scores(learner, design, X, U, groups, trajectory, pi_true):
+    """Every grid setting's CV score (ParameterGrid order): plain, ``LOG`` and
+    ``TRUTH``, all from the same fits."""
     with sklearn.config_context(enable_metadata_routing=True):
         if design == "task spaces":
-            search = GridSearchCV(
-                learner, _grid(), cv=GroupKFold(len(np.unique(groups))), refit=False
-            )
-            search.fit(X, U, groups=groups)
+            est, cv, groups_from = learner, GroupKFold(len(np.unique(groups))), "groups"
+            metadata = dict(groups=groups)
         else:
-            est = clone(learner)
-            est.set_fit_request(groups="task_space")
-            est.set_score_request(groups="task_space")
-            search = GridSearchCV(
-                est, _grid(), cv=GroupKFold(N_TRAJECTORY_FOLDS), refit=False
-            )
-            search.fit(X, U, groups=trajectory, task_space=groups)
+            est = clone(learner).set_fit_request(groups="task_space")
+            cv, groups_from = GroupKFold(N_TRAJECTORY_FOLDS), "task_space"
+            metadata = dict(groups=trajectory, task_space=groups)
+        scoring = {"score": _OwnScore(groups_from), "truth": _HeldOutTruth()}
+        search = GridSearchCV(est, _grid(), cv=cv, scoring=scoring, refit=False)
+        search.fit(X, U, pi_true=pi_true, **metadata)
     results = search.cv_results_
-    splits = np.array([results[k] for k in results if k.startswith("split")])
-    # what scoring=neg_log_inconsistency_scorer gives on the same folds
-    log = _neg_log_error(splits).mean(axis=0)
-    return results["params"], {"": results["mean_test_score"], LOG: log}
+
+    def per_fold(metric):
+        keys = [k for k in results if k.startswith("split")]
+        return np.array([results[k] for k in keys if k.endswith(f"_test_{metric}")])
+
+    return results["params"], {
+        "": results["mean_test_score"],
+        # what scoring=neg_log_inconsistency_scorer gives on the same folds
+        LOG: _neg_log_error(per_fold("score")).mean(axis=0),
+        TRUTH: _neg_log_error(per_fold("truth")).mean(axis=0),
+    }
 
 
-def run_instance(family, instance, seed, sizes):
-    """Scores and true errors of every setting on one instance (no noise)."""
+def draw_instance(family, instance, seed, sizes):
+    """One instance's training data, fresh data and model seed (no noise)."""
     draw, make, _, _ = gen.FAMILY_DEFS[family]
     rng = np.random.RandomState([seed, gen.FAMILIES.index(family), instance])
     spec = draw(rng)
@@ -119,6 +161,12 @@ def run_instance(family, instance, seed, sizes):
     n_trajectories, n_steps = sizes[family]
     data = make(spec, n_trajectories, n_steps, 0.0, data_seed)
     fresh = make(spec, n_trajectories, n_steps, 0.0, fresh_seed)
+    return data, fresh, model_seed
+
+
+def run_instance(family, instance, seed, sizes):
+    """Scores and true errors of every setting on one instance (no noise)."""
+    data, fresh, model_seed = draw_instance(family, instance, seed, sizes)
     X, U, groups = data.X, data.U, data.groups
     learner = _learner(model_seed)
     start = time.perf_counter()
@@ -131,7 +179,9 @@ def run_instance(family, instance, seed, sizes):
     for design in DESIGNS:
         if design == "task spaces" and len(np.unique(groups)) < 3:
             continue
-        params, scores = _cv_scores(learner, design, X, U, groups, data.trajectory)
+        params, scores = _cv_scores(
+            learner, design, X, U, groups, data.trajectory, data.pi
+        )
         for suffix, values in scores.items():
             for setting, score in zip(params, values, strict=True):
                 key = tuple(setting[name] for name in _grid())
@@ -199,7 +249,9 @@ def write_markdown(frame, path, *, stamp, argv, wall):
         "best, best + 1e-3)), the median ratio of the pick's nUPE to the "
         "best and the mean of its log10 (the pick's cost in decades, counting "
         "how bad the bad picks are). Targets: median correlation at least "
-        "0.8, good picks in at least 80 % of instances.",
+        "0.8, good picks in at least 80 % of instances. The `, truth` rows "
+        "rank by the held-out rows' true error on the same folds: no score "
+        "on those folds can do better (the design's ceiling, not a score).",
         "",
         "| family | design | instances | Spearman median (min) | good picks | "
         "pick / best, median (max) | mean log10 | targets |",
@@ -208,6 +260,8 @@ def write_markdown(frame, path, *, stamp, argv, wall):
     for (family, design), sub in summary.groupby(["family", "design"], sort=False):
         rho = sub.spearman.median()
         met = "met" if targets_met(sub) else "NOT met"
+        if design.endswith(TRUTH):
+            met = f"ceiling: {met}"
         lines.append(
             f"| {family} | {design} | {len(sub)} | {rho:.2f} ({sub.spearman.min():.2f})"
             f" | {int(sub.good_pick.sum())} / {len(sub)} | "

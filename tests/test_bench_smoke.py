@@ -12,8 +12,11 @@ import numpy as np
 import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
+from sklearn.base import clone
+from sklearn.model_selection import GroupKFold
 
 from sklearn_nullspace import NullspaceComponentRegressor
+from sklearn_nullspace.metrics import unconstrained_policy_error
 
 pytestmark = pytest.mark.bench
 
@@ -397,15 +400,36 @@ def test_bench_model_selection_smoke(tmp_path):
         ["--families", "planar2", "--n-instances", "1", "--n-trajectories", "6"]
         + ["--n-steps", "15", "--out-dir", str(tmp_path)]
     )
-    designs = [d + suffix for d in bench.DESIGNS for suffix in ("", bench.LOG)]
+    suffixes = ("", bench.LOG, bench.TRUTH)
+    designs = [d + suffix for d in bench.DESIGNS for suffix in suffixes]
     assert set(frame.design) == set(designs)
-    # the log designs rank the same fits: each setting's true error is shared
+    # the log and truth designs rank the same fits: each setting's true
+    # error is shared
     for design in bench.DESIGNS:
         plain = frame[frame.design == design].reset_index(drop=True)
         logged = frame[frame.design == design + bench.LOG].reset_index(drop=True)
+        truth = frame[frame.design == design + bench.TRUTH].reset_index(drop=True)
         assert_allclose(plain.nUPE_fresh, logged.nUPE_fresh)
+        assert_allclose(plain.nUPE_fresh, truth.nUPE_fresh)
         # the geometric mean error is at most the arithmetic one
         assert (np.exp(-logged.score) <= 1 - plain.score + 1e-12).all()
+    # the truth on the trajectory folds, by hand: the policy fitted without
+    # each fold against the plant's policy at its rows, geometric mean
+    sizes = bench.gen.instance_sizes(6, 15)
+    data, _, model_seed = bench.draw_instance("planar2", 0, 0, sizes)
+    folds = GroupKFold(bench.N_TRAJECTORY_FOLDS).split(data.X, groups=data.trajectory)
+    errors = []
+    for train, test in folds:
+        est = clone(bench._learner(model_seed)).set_params(
+            nullspace__basis__n_centers=16, policy__basis__width="mean_distance"
+        )
+        # on one BLAS thread, as the bench fits
+        bench.gen.quietly(est.fit, data.X[train], data.U[train], data.groups[train])
+        predicted = est.predict(data.X[test])
+        errors.append(unconstrained_policy_error(data.pi[test], predicted))
+    rows = frame[(frame.design == "trajectories" + bench.TRUTH)]
+    first = rows[rows.policy_width == "mean_distance"].score.iloc[0]
+    assert_allclose(first, -np.mean(np.log(errors)), rtol=1e-9)
     md = (tmp_path / "model_selection.md").read_text()
     assert "task spaces, log" in md
     _assert_stamped(before, bench, md, [tmp_path / "model_selection.csv"])
@@ -486,6 +510,11 @@ def test_generalisation_reads_the_score_targets():
     frame.loc[frame.instance == 1, "score"] = [3.0, 2.0, 1.0]
     text = "\n".join(bench.model_selection_lines(frame))
     assert "| toy | task spaces, log | 2 | 1.00 | 2 / 2 (100 %) | met |" in text
+    # the truth on the folds is shown as the design's ceiling
+    truth = frame.assign(design="task spaces, truth")
+    text = "\n".join(bench.model_selection_lines(pd.concat([frame, truth])))
+    row = "| toy | task spaces, truth | 2 | 1.00 | 2 / 2 (100 %) | ceiling: met |"
+    assert row in text
 
 
 def test_compare_generalisation_pairs_instances(tmp_path):
