@@ -114,11 +114,11 @@ def _two_spaces_held_out(spreads):
 # ConstraintConsistentPolicyCV's margin of ties for step 1's components
 # (tolerance="auto"): where the best combined held-out error is above
 # _FLOOR_LEVEL, the folds sit on step 1's error floor and the strongest ridge
-# within _FLOOR_TOLERANCE of the best wins; below it, the best. Chosen on
-# bench_generalisation's instances 0-39, confirmed on 40-59
-# (docs/settings.md).
+# within _FLOOR_TOLERANCE of the best wins; below it, the best. Level chosen
+# on bench_generalisation's instances 0-39, confirmed on 40-59; margin 0.25
+# rather than 0.5 because 0.5 cost the paper's planar arm (docs/settings.md).
 _FLOOR_LEVEL = 0.1
-_FLOOR_TOLERANCE = 0.5
+_FLOOR_TOLERANCE = 0.25
 
 
 def _auto_tolerance(best_error, projected):
@@ -938,7 +938,7 @@ class ConstraintConsistentPolicyCV(ConstraintConsistentPolicy):
         combined held-out error is at most ``(1 + tolerance)`` times the
         best one's is chosen; 0 picks the best error (the largest among
         exact ties). ``"auto"``, for step 1's components (no
-        ``projections``): 0.5 where the best combined error is above 0.1,
+        ``projections``): 0.25 where the best combined error is above 0.1,
         so that step 1's errors put a floor under the folds' errors and
         hide the ridges' differences, and 0 below it, where the folds
         resolve them; 0 with ``projections``, where the targets carry no

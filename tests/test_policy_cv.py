@@ -95,7 +95,7 @@ def test_tolerance_trades_the_best_held_out_error_for_a_stronger_ridge(three_spa
 
 @pytest.mark.parametrize("noise", [0.1, 1.0])
 def test_auto_tolerance_follows_the_folds_error_level(three_spaces, noise):
-    # "auto": margin 0.5 where the best combined held-out error is above 0.1
+    # "auto": margin 0.25 where the best combined held-out error is above 0.1
     # (step 1's errors put a floor under the folds'), 0 below; noise of the
     # components' own size raises the floor above 0.1
     X, V, g, _ = three_spaces
@@ -105,7 +105,7 @@ def test_auto_tolerance_follows_the_folds_error_level(three_spaces, noise):
     errors = 1 - auto.cv_results_["mean_test_score"]
     above = noise == 1.0
     assert (errors.min() > 0.1) == above
-    margin, other = (0.5, 0.0) if above else (0.0, 0.5)
+    margin, other = (0.25, 0.0) if above else (0.0, 0.25)
     admitted = alphas[errors <= (1 + margin) * errors.min()]
     assert auto.alpha_ == admitted.max()
     # the other margin would pick another ridge here
