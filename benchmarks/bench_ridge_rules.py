@@ -21,12 +21,13 @@ directions do not turn, every rule uses its GCV choice):
   within ``(1 + t)`` of the best one's: ``ConstraintConsistentPolicyCV(
   tolerance=t)``, for ``t`` in 0, 0.25 (the default until commit e98b606)
   and 0.5;
-- ``geometric, level margin``: margin 0.5 where the best combined error
-  exceeds ``LEVEL_THRESHOLD`` (0.1: the folds' errors sit on step 1's
+- ``geometric, level margin t``: margin ``t`` where the best combined
+  error exceeds ``LEVEL_THRESHOLD`` (0.1: the folds' errors sit on step 1's
   error floor, which a stronger ridge does not raise), else 0 (the folds
-  see the ridge's effect, so the best error is trusted): the default
-  (``tolerance="auto"``) since commit e98b606. Found in a probe on
-  instances 0-39; ``--start 40`` is its confirmation set;
+  see the ridge's effect, so the best error is trusted), for ``t`` in 0.5
+  (the default, ``tolerance="auto"``, from commit e98b606; found in a probe
+  on instances 0-39, ``--start 40`` is its confirmation set) and 0.25 (the
+  default from commit 1e533ae: 0.5 cost the paper's planar arm);
 - ``geometric, 1 s.e.``: the same errors, the largest ridge whose mean
   log error is within one standard error (over the folds) of the best
   one's mean, the one-standard-error rule of cross-validated lasso fits;
@@ -40,8 +41,10 @@ directions do not turn, every rule uses its GCV choice):
 the same families, disjoint from the default 0-19.
 
 Per family and noise level: the median and 90th percentile of the held-out
-nUPE, the median ratio to ``step1_best``, and against ``mean score`` the
-mean log10 ratio and the instances more than 12 % better and worse.
+nUPE, the median ratio to ``step1_best`` and the mean log10 ratio to it
+(the regret, in decades), and against ``mean score`` the mean log10 ratio
+and the instances more than 12 % better and worse.
+``summarise_ridge_rules.py`` compares two rules over several runs.
 
 Usage::
 
@@ -79,7 +82,7 @@ from _common import commit_line, produced_by, source_stamp  # noqa: E402
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
 MARGINS = (0.0, 0.25, 0.5)
-LEVEL = "geometric, level margin"
+LEVEL_MARGINS = (0.5, 0.25)
 LEVEL_THRESHOLD = 0.1
 BEFORE = "mean score"
 SE = "geometric, 1 s.e."
@@ -110,11 +113,20 @@ def _standard_error_choices(cv):
     }
 
 
-def _level_margin_choice(cv):
-    """The level-dependent margin (module docstring) on a fitted CV's folds."""
+def _level(high):
+    return f"geometric, level margin {high:g}"
+
+
+def _level_margin_choices(cv):
+    """The level-dependent margins (module docstring) on a fitted CV's folds."""
     combined = 1.0 - cv.cv_results_["mean_test_score"]
-    margin = 0.5 if combined.min() > LEVEL_THRESHOLD else 0.0
-    return float(ALPHAS[combined <= (1.0 + margin) * combined.min()].max())
+    above = combined.min() > LEVEL_THRESHOLD
+    chosen = {}
+    for high in LEVEL_MARGINS:
+        margin = high if above else 0.0
+        admitted = ALPHAS[combined <= (1.0 + margin) * combined.min()]
+        chosen[_level(high)] = float(admitted.max())
+    return chosen
 
 
 def _mean_score_choice(X, V, groups, seed, layout):
@@ -158,10 +170,11 @@ def run_instance(family, instance, noise, seed, sizes):
         else _mean_score_choice(X, V, g, model_seed, path[0].basis_)
     )
     if uses_gcv:
-        chosen.update({SE: cv.alpha_, PAIRED_SE: cv.alpha_, LEVEL: cv.alpha_})
+        chosen.update({SE: cv.alpha_, PAIRED_SE: cv.alpha_})
+        chosen.update({_level(high): cv.alpha_ for high in LEVEL_MARGINS})
     else:
         chosen.update(_standard_error_choices(cv))
-        chosen[LEVEL] = _level_margin_choice(cv)
+        chosen.update(_level_margin_choices(cv))
     chosen["step1_best"] = float(ALPHAS[int(np.argmin(errors))])
     index = {float(a): i for i, a in enumerate(ALPHAS)}
     return [
@@ -178,8 +191,8 @@ def run_instance(family, instance, noise, seed, sizes):
 
 
 def write_markdown(frame, path, *, stamp, wall, argv, start):
-    rules = [BEFORE] + [_geometric(m) for m in MARGINS] + [LEVEL, SE, PAIRED_SE]
-    rules.append("step1_best")
+    rules = [BEFORE] + [_geometric(m) for m in MARGINS]
+    rules += [_level(m) for m in LEVEL_MARGINS] + [SE, PAIRED_SE, "step1_best"]
     lines = [
         "# Choosing step 2's ridge from the held-out task spaces",
         "",
@@ -189,11 +202,12 @@ def write_markdown(frame, path, *, stamp, wall, argv, start):
         f"{start + frame.instance.nunique() - 1} of `bench_generalisation.py` "
         "(module docstring: the rules, the metrics). Held-out-trajectory nUPE; "
         "`vs before`: against `mean score`, the mean log10 ratio and the "
-        "instances more than 12 % better / worse.",
+        "instances more than 12 % better / worse; `regret`: the mean log10 "
+        "ratio to step1_best.",
         "",
         "| family | noise | rule | median | p90 | median ratio to step1_best "
-        "| vs before: mean log10 | better / worse |",
-        "|---|---|---|---|---|---|---|---|",
+        "| regret | vs before: mean log10 | better / worse |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for (family, noise), part in frame.groupby(["family", "noise"], sort=False):
         table = part.pivot_table(
@@ -207,7 +221,8 @@ def write_markdown(frame, path, *, stamp, wall, argv, start):
             lines.append(
                 f"| {family} | {noise:g} | {rule} | {values.median():.3g} | "
                 f"{values.quantile(0.9):.3g} | {ratio.median():.3g} | "
-                f"{log.mean():+.3f} | {better} / {worse} |"
+                f"{np.log10(ratio).mean():.3f} | {log.mean():+.3f} | "
+                f"{better} / {worse} |"
             )
     text = "\n".join(lines) + "\n"
     path.write_text(text)

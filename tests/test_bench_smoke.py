@@ -4,6 +4,7 @@ stamped with the commit of the checkout (``benchmarks/_common.py``)."""
 import importlib.util
 import json
 import os
+import re
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -345,7 +346,8 @@ def test_bench_ridge_rules_smoke(tmp_path):
         + ["--n-trajectories", "6", "--n-steps", "15", "--out-dir", str(tmp_path)]
     )
     rules = [bench.BEFORE] + [bench._geometric(m) for m in bench.MARGINS]
-    extra = {bench.LEVEL, bench.SE, bench.PAIRED_SE, "step1_best"}
+    extra = {bench._level(m) for m in bench.LEVEL_MARGINS}
+    extra |= {bench.SE, bench.PAIRED_SE, "step1_best"}
     assert set(frame.rule) == set(rules) | extra
     # the best ridge of the grid, judged on the truth, is never beaten
     for _, part in frame.groupby("family"):
@@ -374,22 +376,39 @@ def test_bench_ridge_rules_smoke(tmp_path):
     assert logs[:, 2].mean() - logs[:, 1].mean() <= spread
     assert logs[:, 2].mean() - logs[:, 1].mean() > paired[2]
     assert chosen == {bench.SE: 1e-2, bench.PAIRED_SE: 1e-4}
-    # the level rule: margin 0 below the threshold, 0.5 above it
+    # the level rules: margin 0 below the threshold, 0.5 or 0.25 above it
     saved, bench.ALPHAS = bench.ALPHAS, np.array([1e-6, 1e-4, 1e-2, 1.0])
     try:
         low = np.array([1e-3, 1.1e-3, 1.4e-3, 1e-1])
-        high = 0.1 + low * 100
+        high = np.array([0.2, 0.21, 0.28, 10.0])
         picks = [
-            bench._level_margin_choice(
+            bench._level_margin_choices(
                 SimpleNamespace(cv_results_={"mean_test_score": 1 - combined})
             )
             for combined in (low, high)
         ]
     finally:
         bench.ALPHAS = saved
-    assert picks == [1e-6, 1e-2]
+    half, quarter = bench._level(0.5), bench._level(0.25)
+    assert picks == [{half: 1e-6, quarter: 1e-6}, {half: 1e-2, quarter: 1e-4}]
     csv = tmp_path / "ridge_rules_0.csv"
     _assert_stamped(before, bench, (tmp_path / "ridge_rules_0.md").read_text(), [csv])
+    # the summary's comparison and regrets, by hand from the run's rows
+    summary = _load_script(BENCHMARKS / "summarise_ridge_rules.py")
+    rule, against = bench._level(0.25), bench._geometric(0.5)
+    summary.main([str(csv), "--against", against, "--out-dir", str(tmp_path)])
+    text = (tmp_path / "ridge_rules_summary.md").read_text()
+    rows = frame.set_index(["family", "rule"]).nUPE_heldout
+    for family, name in summary.FAMILY_NAMES.items():
+        if family not in set(frame.family):
+            continue
+        log = np.log10(rows[family, rule] / rows[family, against])
+        assert f"| {name} | 0 | {log:+.3f} | {log:+.3f} |" in text
+    regret = np.log10(frame.nUPE_heldout / frame.best_nUPE)
+    pooled = regret[frame.rule == rule].mean()
+    assert re.search(rf"\| {re.escape(rule)} \|.* \| {pooled:.3f} \|", text)
+    with pytest.raises(ValueError, match="no rule"):
+        summary.main([str(csv), "--rule", "nonsense", "--out-dir", str(tmp_path)])
 
 
 def test_bench_model_selection_smoke(tmp_path):
