@@ -54,8 +54,11 @@ Usage::
         --n-trajectories 10 --out-dir /tmp/rr
 
 Writes ``ridge_rules_<start>.csv`` (one row per family x instance x noise x
-rule) and ``ridge_rules_<start>.md`` to ``--out-dir`` (default
-``benchmarks/results``), stamped with the commit.
+rule), ``ridge_rules_<start>_path.csv`` (one row per family x instance x
+noise x candidate ridge: the folds' combined error, NaN where GCV chooses,
+and the held-out nUPE, from which any margin rule can be scored) and
+``ridge_rules_<start>.md`` to ``--out-dir`` (default ``benchmarks/results``),
+stamped with the commit.
 """
 
 import argparse
@@ -177,7 +180,7 @@ def run_instance(family, instance, noise, seed, sizes):
         chosen.update(_level_margin_choices(cv))
     chosen["step1_best"] = float(ALPHAS[int(np.argmin(errors))])
     index = {float(a): i for i, a in enumerate(ALPHAS)}
-    return [
+    rows = [
         dict(
             base,
             rule=rule,
@@ -188,6 +191,16 @@ def run_instance(family, instance, noise, seed, sizes):
         )
         for rule, alpha in chosen.items()
     ]
+    # every candidate's combined fold error beside its true error, so that
+    # other margin rules can be scored from the file without refitting
+    combined = np.full(len(ALPHAS), np.nan)
+    if not uses_gcv:
+        combined = 1.0 - cv.cv_results_["mean_test_score"]
+    path_rows = [
+        dict(base, rel_alpha=float(a), combined_error=float(c), nUPE_heldout=float(e))
+        for a, c, e in zip(ALPHAS, combined, errors, strict=True)
+    ]
+    return rows, path_rows
 
 
 def write_markdown(frame, path, *, stamp, wall, argv, start):
@@ -256,11 +269,14 @@ def main(argv=None):
         for f, i, noise in jobs
     )
     wall = time.perf_counter() - start
-    frame = pd.DataFrame([row for rows in results for row in rows])
+    frame = pd.DataFrame([row for rows, _ in results for row in rows])
+    paths = pd.DataFrame([row for _, rows in results for row in rows])
     args.out_dir.mkdir(parents=True, exist_ok=True)
     name = f"ridge_rules_{args.start}"
     frame.insert(0, "commit", stamp)
+    paths.insert(0, "commit", stamp)
     frame.to_csv(args.out_dir / f"{name}.csv", index=False)
+    paths.to_csv(args.out_dir / f"{name}_path.csv", index=False)
     write_markdown(
         frame,
         args.out_dir / f"{name}.md",

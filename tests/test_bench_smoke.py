@@ -392,7 +392,23 @@ def test_bench_ridge_rules_smoke(tmp_path):
     half, quarter = bench._level(0.5), bench._level(0.25)
     assert picks == [{half: 1e-6, quarter: 1e-6}, {half: 1e-2, quarter: 1e-4}]
     csv = tmp_path / "ridge_rules_0.csv"
-    _assert_stamped(before, bench, (tmp_path / "ridge_rules_0.md").read_text(), [csv])
+    path_csv = tmp_path / "ridge_rules_0_path.csv"
+    text = (tmp_path / "ridge_rules_0.md").read_text()
+    _assert_stamped(before, bench, text, [csv, path_csv])
+    # the path file holds every candidate; the margin rules follow from it
+    paths = pd.read_csv(path_csv)
+    for (family, _), part in paths.groupby(["family", "noise"]):
+        assert len(part) == len(bench.ALPHAS)
+        alpha = frame[frame.family == family].set_index("rule").rel_alpha
+        assert part.nUPE_heldout.min() == pytest.approx(
+            frame[frame.family == family].best_nUPE.iloc[0]
+        )
+        combined = part.combined_error.to_numpy()
+        if np.isnan(combined).all():  # chosen by GCV
+            continue
+        for margin in bench.MARGINS:
+            admitted = part.rel_alpha[combined <= (1 + margin) * combined.min()]
+            assert admitted.max() == alpha[bench._geometric(margin)]
     # the summary's comparison and regrets, by hand from the run's rows
     summary = _load_script(BENCHMARKS / "summarise_ridge_rules.py")
     rule, against = bench._level(0.25), bench._geometric(0.5)
