@@ -16,8 +16,8 @@ Usage::
     python benchmarks/summarise_ridge_rules.py \\
         benchmarks/results/ridge_rules_{0,20,40}.csv
 
-Writes ``ridge_rules_summary.md`` to ``--out-dir`` (default
-``benchmarks/results``). Reads only the CSVs: no fit is rerun.
+Writes ``<--name>.md`` (default ``ridge_rules_summary``) to ``--out-dir``
+(default ``benchmarks/results``). Reads only the CSVs: no fit is rerun.
 """
 
 import argparse
@@ -120,13 +120,14 @@ def main(argv=None):
     parser.add_argument("--rule", default="geometric, level margin 0.25")
     parser.add_argument("--against", default="geometric, level margin 0.5")
     parser.add_argument("--out-dir", type=Path, default=REPO / "benchmarks/results")
+    parser.add_argument("--name", default="ridge_rules_summary")
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else argv
     frame = load(args.csv)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     write_markdown(
         frame,
-        args.out_dir / "ridge_rules_summary.md",
+        args.out_dir / f"{args.name}.md",
         rule=args.rule,
         against=args.against,
         argv=[str(a) for a in argv],
