@@ -25,9 +25,10 @@ directions do not turn, every rule uses its GCV choice):
   error exceeds ``LEVEL_THRESHOLD`` (0.1: the folds' errors sit on step 1's
   error floor, which a stronger ridge does not raise), else 0 (the folds
   see the ridge's effect, so the best error is trusted), for ``t`` in 0.5
-  (the default, ``tolerance="auto"``, from commit e98b606; found in a probe
-  on instances 0-39, ``--start 40`` is its confirmation set) and 0.25 (the
-  default from commit 1e533ae: 0.5 cost the paper's planar arm);
+  (the default from commit e98b606 to 1e533ae; found in a probe on
+  instances 0-39, ``--start 40`` is its confirmation set) and 0.25 (the
+  default, ``tolerance="auto"``, since commit 1e533ae: 0.5 cost the
+  paper's planar arm);
 - ``geometric, 1 s.e.``: the same errors, the largest ridge whose mean
   log error is within one standard error (over the folds) of the best
   one's mean, the one-standard-error rule of cross-validated lasso fits;

@@ -41,7 +41,7 @@ FAMILY_NAMES = {
 
 
 def load(paths):
-    """The runs' rows with their first instance as ``run`` and the regret."""
+    """The runs' rows, each labelled with its instance range, and the regret."""
     frames = []
     for path in paths:
         frame = pd.read_csv(path)
