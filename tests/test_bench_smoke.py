@@ -409,6 +409,17 @@ def test_bench_ridge_rules_smoke(tmp_path):
         for margin in bench.MARGINS:
             admitted = part.rel_alpha[combined <= (1 + margin) * combined.min()]
             assert admitted.max() == alpha[bench._geometric(margin)]
+    # replayed on the path file, the level rules choose as the bench did
+    replay = _load_script(BENCHMARKS / "replay_ridge_rules.py")
+    replayed = replay.main([str(path_csv), "--out-dir", str(tmp_path)])
+    assert (tmp_path / "ridge_rules_replay.md").is_file()
+    for (family, noise), part in replayed.groupby(["family", "noise"]):
+        chosen = part.set_index("rule").rel_alpha
+        bench_rows = frame[(frame.family == family) & (frame.noise == noise)]
+        by_bench = bench_rows.set_index("rule").rel_alpha
+        for high in bench.LEVEL_MARGINS:
+            assert chosen[f"level {high:g}"] == by_bench[bench._level(high)]
+        assert (part.regret >= 0).all()
     # the summary's comparison and regrets, by hand from the run's rows
     summary = _load_script(BENCHMARKS / "summarise_ridge_rules.py")
     rule, against = bench._level(0.25), bench._geometric(0.5)
