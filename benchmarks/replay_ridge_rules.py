@@ -25,8 +25,8 @@ Usage::
     python benchmarks/replay_ridge_rules.py \\
         benchmarks/results/ridge_rules_{0,20,40}_path.csv
 
-Writes ``ridge_rules_replay.md`` to ``--out-dir`` (default
-``benchmarks/results``).
+Writes ``<--name>.md`` (default ``ridge_rules_replay``) to ``--out-dir``
+(default ``benchmarks/results``).
 """
 
 import argparse
@@ -176,6 +176,7 @@ def main(argv=None):
     parser.add_argument("csv", type=Path, nargs="+")
     parser.add_argument("--family", default="planar3")
     parser.add_argument("--out-dir", type=Path, default=REPO / "benchmarks/results")
+    parser.add_argument("--name", default="ridge_rules_replay")
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else argv
     paths = pd.concat([pd.read_csv(p) for p in args.csv], ignore_index=True)
@@ -188,7 +189,7 @@ def main(argv=None):
     args.out_dir.mkdir(parents=True, exist_ok=True)
     write_markdown(
         frame,
-        args.out_dir / "ridge_rules_replay.md",
+        args.out_dir / f"{args.name}.md",
         stamp=paths.commit.iloc[0],
         argv=[str(a) for a in argv],
         family=args.family,
