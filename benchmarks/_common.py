@@ -92,6 +92,27 @@ def commit_line(stamp):
     return f"Commit: `{stamp}`."
 
 
+def read_runs(paths):
+    """The CSVs of several runs as one frame; they must share one commit.
+
+    Results from different commits would compare different code, so the
+    summary scripts refuse them (rerun at one commit). Column ``file``: the
+    position of each row's CSV in ``paths``.
+    """
+    import pandas as pd
+
+    frame = pd.concat(
+        [pd.read_csv(p).assign(file=i) for i, p in enumerate(paths)],
+        ignore_index=True,
+    )
+    if frame.commit.nunique() != 1:
+        raise ValueError(
+            f"the runs come from different commits {sorted(frame.commit.unique())}; "
+            "rerun them at one commit"
+        )
+    return frame
+
+
 def produced_by(script, argv, wall):
     """The start of a report's first paragraph: the command and its wall time.
 

@@ -809,9 +809,7 @@ def model_selection_lines(frame):
             if sub.empty:
                 continue
             rho, good = sub.spearman.median(), sub.good_pick.mean()
-            met = "met" if bench_model_selection.targets_met(sub) else "NOT met"
-            if design.endswith(bench_model_selection.TRUTH):
-                met = f"ceiling: {met}"
+            met = bench_model_selection.target_label(sub, design)
             lines.append(
                 f"| {family} | {design} | {len(sub)} | {rho:.2f} | "
                 f"{int(sub.good_pick.sum())} / {len(sub)} ({100 * good:.0f} %) "

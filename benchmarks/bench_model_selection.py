@@ -232,6 +232,12 @@ def targets_met(summary):
     return bool(summary.spearman.median() >= 0.8 and summary.good_pick.mean() >= 0.8)
 
 
+def target_label(summary, design):
+    """The targets column: met or not; a ``TRUTH`` row is the ceiling."""
+    met = "met" if targets_met(summary) else "NOT met"
+    return f"ceiling: {met}" if design.endswith(TRUTH) else met
+
+
 def write_markdown(frame, path, *, stamp, argv, wall):
     summary = summarise(frame)
     lines = [
@@ -259,9 +265,7 @@ def write_markdown(frame, path, *, stamp, argv, wall):
     ]
     for (family, design), sub in summary.groupby(["family", "design"], sort=False):
         rho = sub.spearman.median()
-        met = "met" if targets_met(sub) else "NOT met"
-        if design.endswith(TRUTH):
-            met = f"ceiling: {met}"
+        met = target_label(sub, design)
         lines.append(
             f"| {family} | {design} | {len(sub)} | {rho:.2f} ({sub.spearman.min():.2f})"
             f" | {int(sub.good_pick.sum())} / {len(sub)} | "

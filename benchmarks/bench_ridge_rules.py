@@ -121,9 +121,9 @@ def _level(high):
     return f"geometric, level margin {high:g}"
 
 
-def _level_margin_choices(cv):
-    """The level-dependent margins (module docstring) on a fitted CV's folds."""
-    combined = 1.0 - cv.cv_results_["mean_test_score"]
+def _level_margin_choices(combined):
+    """The level-dependent margins (module docstring) on a fitted CV's
+    combined fold errors, one per candidate of ``ALPHAS``."""
     above = combined.min() > LEVEL_THRESHOLD
     chosen = {}
     for high in LEVEL_MARGINS:
@@ -173,12 +173,15 @@ def run_instance(family, instance, noise, seed, sizes):
         if uses_gcv
         else _mean_score_choice(X, V, g, model_seed, path[0].basis_)
     )
+    # the combined fold error of every candidate (NaN where GCV chooses)
+    combined = np.full(len(ALPHAS), np.nan)
     if uses_gcv:
         chosen.update({SE: cv.alpha_, PAIRED_SE: cv.alpha_})
         chosen.update({_level(high): cv.alpha_ for high in LEVEL_MARGINS})
     else:
+        combined = 1.0 - cv.cv_results_["mean_test_score"]
         chosen.update(_standard_error_choices(cv))
-        chosen.update(_level_margin_choices(cv))
+        chosen.update(_level_margin_choices(combined))
     chosen["step1_best"] = float(ALPHAS[int(np.argmin(errors))])
     index = {float(a): i for i, a in enumerate(ALPHAS)}
     rows = [
@@ -194,9 +197,6 @@ def run_instance(family, instance, noise, seed, sizes):
     ]
     # every candidate's combined fold error beside its true error, so that
     # other margin rules can be scored from the file without refitting
-    combined = np.full(len(ALPHAS), np.nan)
-    if not uses_gcv:
-        combined = 1.0 - cv.cv_results_["mean_test_score"]
     path_rows = [
         dict(base, rel_alpha=float(a), combined_error=float(c), nUPE_heldout=float(e))
         for a, c, e in zip(ALPHAS, combined, errors, strict=True)

@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import commit_line  # noqa: E402
+from _common import commit_line, read_runs  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 LEVEL = 0.1
@@ -98,6 +98,7 @@ def rules():
 
 def replay(paths):
     """One row per instance x noise x rule: the chosen ridge and its regret."""
+    table = rules()
     rows = []
     for key, part in paths.groupby(KEYS, sort=False):
         errors = part.combined_error.to_numpy()
@@ -106,7 +107,7 @@ def replay(paths):
         alphas = part.rel_alpha.to_numpy()
         truth = part.nUPE_heldout.to_numpy()
         errors = np.maximum(errors, np.finfo(float).tiny)
-        for name, rule in rules().items():
+        for name, rule in table.items():
             index = rule(errors, alphas)
             rows.append(
                 dict(
@@ -179,12 +180,7 @@ def main(argv=None):
     parser.add_argument("--name", default="ridge_rules_replay")
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else argv
-    paths = pd.concat([pd.read_csv(p) for p in args.csv], ignore_index=True)
-    if paths.commit.nunique() != 1:
-        raise ValueError(
-            "the path files come from different commits "
-            f"{sorted(paths.commit.unique())}"
-        )
+    paths = read_runs(args.csv)
     frame = replay(paths)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     write_markdown(

@@ -26,10 +26,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import commit_line  # noqa: E402
+from _common import commit_line, read_runs  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 FAMILY_NAMES = {
@@ -42,17 +41,9 @@ FAMILY_NAMES = {
 
 def load(paths):
     """The runs' rows, each labelled with its instance range, and the regret."""
-    frames = []
-    for path in paths:
-        frame = pd.read_csv(path)
-        frame["run"] = f"{frame.instance.min()}-{frame.instance.max()}"
-        frames.append(frame)
-    frame = pd.concat(frames, ignore_index=True)
-    if frame.commit.nunique() != 1:
-        raise ValueError(
-            f"the runs come from different commits {sorted(frame.commit.unique())}; "
-            "rerun them at one commit"
-        )
+    frame = read_runs(paths)
+    instances = frame.groupby("file").instance
+    frame["run"] = instances.transform(lambda x: f"{x.min()}-{x.max()}")
     frame["regret"] = np.log10(frame.nUPE_heldout / frame.best_nUPE)
     return frame
 

@@ -381,12 +381,7 @@ def test_bench_ridge_rules_smoke(tmp_path):
     try:
         low = np.array([1e-3, 1.1e-3, 1.4e-3, 1e-1])
         high = np.array([0.2, 0.21, 0.28, 10.0])
-        picks = [
-            bench._level_margin_choices(
-                SimpleNamespace(cv_results_={"mean_test_score": 1 - combined})
-            )
-            for combined in (low, high)
-        ]
+        picks = [bench._level_margin_choices(combined) for combined in (low, high)]
     finally:
         bench.ALPHAS = saved
     half, quarter = bench._level(0.5), bench._level(0.25)
