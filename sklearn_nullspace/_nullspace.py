@@ -207,6 +207,13 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
     smoothing_scores_ : ndarray of shape (n_weights, smoothing_cv)
         With a list of weights (or ``"auto"``'s): the held-out score of each
         weight (rows, in the order given) on each part (columns).
+    held_out_components_ : ndarray of shape (n_samples, d)
+        With a list of weights (or ``"auto"``'s): the kept weight's
+        components at the training samples, in their order, as predicted by
+        the fit without their part (to first order, as for the scores).
+        Where they differ from the fit's own, the sample's component rests
+        on its own part's data; :class:`TwoStepNullspaceLearner` reads them
+        to weight step 2 (``component_weights``).
     n_iter_ : ndarray of shape (n_groups,)
         LM iterations of the kept start (summed over local models).
     converged_ : ndarray of shape (n_groups,)
@@ -327,8 +334,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         self.groups_ = np.unique(groups)
         w = _check_weights(sample_weight, X, groups, self.groups_)
         grid, folds = self._smoothing_grid(groups)
-        if grid is None:
-            self.__dict__.pop("smoothing_scores_", None)  # of an earlier fit
+        if grid is None:  # an earlier fit's
+            self.__dict__.pop("smoothing_scores_", None)
+            self.__dict__.pop("held_out_components_", None)
         rng = check_random_state(self.random_state)
         basis_seed = rng.randint(np.iinfo(np.int32).max)
 
@@ -436,7 +444,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
         subs = [p[0] for p in problems]
         scores = np.empty((len(grid), len(folds)))
-        fits = []
+        fits, held_out = [], []
         for i, weight in enumerate(grid):
             for sub in subs:
                 sub.set_smoothing(float(weight))
@@ -455,6 +463,10 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 outputs = sub.held_out_outputs(res.coef, parts, res is not base)
                 for V, m, out in zip(held_V, in_group, outputs, strict=True):
                     V[m] = out
+            whole = np.empty_like(U)
+            for held, V in zip(folds, held_V, strict=True):
+                whole[held] = V
+            held_out.append(whole)
             for j, held in enumerate(folds):
                 try:
                     scores[i, j] = 1.0 - projection_error(
@@ -467,7 +479,9 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
         if not scored.any():
             if isinstance(self.smoothing, str):
                 self.smoothing_ = FALLBACK_SMOOTHING
-                return fits[int(np.flatnonzero(grid == FALLBACK_SMOOTHING)[0])]
+                kept = int(np.flatnonzero(grid == FALLBACK_SMOOTHING)[0])
+                self.held_out_components_ = held_out[kept]
+                return fits[kept]
             raise ValueError(
                 "no held-out part of the samples could be scored (their actions "
                 "do not vary); give a single smoothing weight."
@@ -490,6 +504,7 @@ class NullspaceComponentRegressor(MultiOutputMixin, RegressorMixin, BaseEstimato
                 UserWarning,
                 stacklevel=3,
             )
+        self.held_out_components_ = held_out[best]
         return fits[best]
 
     def _store(self, X, U, groups, w, problems, results, locals_):

@@ -10,8 +10,13 @@ from sklearn import get_config
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.pipeline import Pipeline
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import HasMethods, Interval
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
+from sklearn.utils.metadata_routing import get_routing_for_object
+from sklearn.utils.validation import (
+    _check_sample_weight,
+    check_is_fitted,
+    validate_data,
+)
 
 from sklearn_nullspace._nullspace import NullspaceComponentRegressor
 from sklearn_nullspace._policy import (
@@ -25,6 +30,7 @@ from sklearn_nullspace._validation import (
     check_targets,
     validate_states,
 )
+from sklearn_nullspace._weights import held_out_weights
 from sklearn_nullspace.metrics import total_variance
 
 __all__ = ["TwoStepNullspaceLearner", "select_policy_alpha"]
@@ -90,6 +96,17 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         1's components, with a ``UserWarning`` (``constraint_fallback_``).
         Needs a ``policy`` whose ``fit`` takes ``projections``, or a
         ``Pipeline`` ending in one.
+    component_weights : {"held-out", "uniform"}, default="held-out"
+        How step 2 weights step 1's components. ``"held-out"``: by how far
+        each moves when its part of the data is held out
+        (``NullspaceComponentRegressor.held_out_components_``), in the task
+        spaces where E1 leaves the moved direction free, so that the few
+        components a single trajectory decides do not mislead the policy
+        (``weights = 1 / (1 + c / median(c))``, ``docs/settings.md``).
+        Multiplies ``sample_weight``. Needs the held-out components, which
+        step 1 makes when it chooses ``smoothing`` (the default,
+        ``"auto"``); without them, and with ``constraint``, every sample
+        weighs alike. ``"uniform"``: every sample alike, the paper's method.
 
     Attributes
     ----------
@@ -111,6 +128,10 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         the learnt nullspace, small when the constraint is right.
     constraint_fallback_ : ndarray of shape (n_groups,) of bool
         Groups that kept step 1's components (with ``constraint``).
+    component_weights_ : ndarray of shape (n_nullspace_fits * n_samples,)
+        Step 2's weight of each step-1 component (``component_weights``;
+        without ``sample_weight``), in the order of the fits' stacked
+        samples. Not set with ``constraint``.
     groups_ : ndarray of shape (n_groups,)
         Group labels seen in fit.
     n_features_in_ : int
@@ -155,6 +176,7 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         "policy_alphas": ["array-like", None],
         "n_nullspace_fits": [Interval(numbers.Integral, 1, None, closed="left")],
         "constraint": [HasMethods(["fit", "predict_projection"]), None],
+        "component_weights": [StrOptions({"held-out", "uniform"})],
     }
 
     def __init__(
@@ -165,12 +187,14 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         policy_alphas=None,
         n_nullspace_fits=1,
         constraint=None,
+        component_weights="held-out",
     ):
         self.nullspace = nullspace
         self.policy = policy
         self.policy_alphas = policy_alphas
         self.n_nullspace_fits = n_nullspace_fits
         self.constraint = constraint
+        self.component_weights = component_weights
 
     def _make_nullspace(self):
         return (
@@ -208,7 +232,12 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         check_scale(Y, "y")
         groups = check_groups(groups, len(X))
         # A refit without a constraint must not keep an earlier fit's.
-        for name in ("constraint_", "constraint_removed_", "constraint_fallback_"):
+        for name in (
+            "constraint_",
+            "constraint_removed_",
+            "constraint_fallback_",
+            "component_weights_",
+        ):
             self.__dict__.pop(name, None)
         weighted = {} if sample_weight is None else {"sample_weight": sample_weight}
         self.nullspace_fits_ = [
@@ -218,7 +247,8 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         self.nullspace_ = self.nullspace_fits_[0]
         self.groups_ = self.nullspace_.groups_
         # Every fit's components are samples of step 2 in their own right.
-        V = np.concatenate([f.predict(X, groups=groups) for f in self.nullspace_fits_])
+        components = [f.predict(X, groups=groups) for f in self.nullspace_fits_]
+        V = np.concatenate(components)
         k = len(self.nullspace_fits_)
         stack = (lambda a: np.concatenate([a] * k)) if k > 1 else np.asarray
         X_all, groups_all = stack(X), stack(groups)
@@ -235,15 +265,29 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
                 policy, X, np.asarray(Y, dtype=np.float64), V, groups, sample_weight
             )
             return self
+        w = weighted.get("sample_weight")
+        key = _fit_key(policy, "sample_weight")
+        if self.component_weights == "held-out" and key is not None:
+            U = np.asarray(Y, dtype=np.float64).reshape(components[0].shape)
+            self.component_weights_ = np.concatenate(
+                [
+                    _component_weights(fit, U, Vk, groups)
+                    for fit, Vk in zip(self.nullspace_fits_, components, strict=True)
+                ]
+            )
+            w = self.component_weights_ * (
+                1.0 if w is None else _check_sample_weight(w, X_all)
+            )
         if self.policy_alphas is not None:
             U = stack(np.asarray(Y, dtype=np.float64)).reshape(V.shape)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FutureWarning)
                 alpha, self.policy_alpha_errors_ = select_policy_alpha(
-                    policy, X_all, U, V, groups_all, self.policy_alphas, **weighted
+                    policy, X_all, U, V, groups_all, self.policy_alphas, w
                 )
             policy.set_params(alpha=alpha)
         grouped = _groups_param(policy, groups_all)
+        weighted = {} if w is None else {(key or str)("sample_weight"): w}
         self.policy_ = policy.fit(X_all, V, **grouped, **weighted)
         return self
 
@@ -599,12 +643,22 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         return tags
 
 
+def _component_weights(step1, U, V, groups):
+    """Step 2's weights of one step-1 fit's components (ones without its
+    held-out components, e.g. a fixed ``smoothing``)."""
+    held = getattr(step1, "held_out_components_", None)
+    if held is None or np.shape(held) != V.shape:
+        return np.ones(len(V))
+    return held_out_weights(U, V, held, groups)
+
+
 def _fit_key(policy, param):
     """How ``policy.fit`` takes ``param``: a function of the name, or None.
 
     A policy whose ``fit`` takes it by name gets it so; a ``Pipeline``
-    ending in one gets it by metadata routing when that is on, else as
-    ``<last step>__<name>`` (scikit-learn's step parameters).
+    ending in one gets it by metadata routing when that is on (if the last
+    step requests it), else as ``<last step>__<name>`` (scikit-learn's step
+    parameters).
     """
     if param in inspect.signature(policy.fit).parameters:
         return lambda name: name
@@ -612,7 +666,8 @@ def _fit_key(policy, param):
         name, last = policy.steps[-1]
         if param in inspect.signature(last.fit).parameters:
             if get_config()["enable_metadata_routing"]:
-                return lambda key: key
+                requests = get_routing_for_object(last).fit.requests
+                return (lambda key: key) if requests.get(param) is True else None
             return lambda key: f"{name}__{key}"
     return None
 

@@ -14,6 +14,7 @@ from sklearn_nullspace import (
     RBFFeatures,
     TwoStepNullspaceLearner,
 )
+from sklearn_nullspace._weights import held_out_weights
 from sklearn_nullspace.metrics import (
     constrained_policy_error,
     nullspace_error,
@@ -280,10 +281,18 @@ def test_several_nullspace_fits_feed_step2_together(attractor_demos):
     assert seeds[0] == 0 and len(set(seeds)) == 3
     centres = [f.models_[groups[0]].basis.centers_ for f in three.nullspace_fits_]
     assert not np.allclose(centres[0], centres[1])
-    # Step 2 is the policy fitted on all fits' components stacked.
+    # Step 2 is the policy fitted on all fits' components stacked, each
+    # weighted by its own fit's held-out components.
     V = np.concatenate([f.predict(X, groups) for f in three.nullspace_fits_])
+    weights = np.concatenate(
+        [
+            held_out_weights(U, f.predict(X, groups), f.held_out_components_, groups)
+            for f in three.nullspace_fits_
+        ]
+    )
+    np.testing.assert_array_equal(three.component_weights_, weights)
     manual = ConstraintConsistentPolicy(RBFFeatures(16, centers="grid"))
-    manual.fit(np.concatenate([X] * 3), V)
+    manual.fit(np.concatenate([X] * 3), V, sample_weight=weights)
     np.testing.assert_allclose(
         three.predict(X), manual.predict(X), rtol=1e-10, atol=1e-12
     )
@@ -313,6 +322,9 @@ def test_weights_reach_both_steps(attractor_demos):
     )
     V = step1.predict(X, groups)
     policy = ConstraintConsistentPolicy(LinearFeatures(), alpha=learner.policy_.alpha_)
-    policy.fit(X, V, sample_weight=w)
+    # Step 2's weights: the caller's times the components' own.
+    weights = held_out_weights(U, V, step1.held_out_components_, groups)
+    np.testing.assert_array_equal(learner.component_weights_, weights)
+    policy.fit(X, V, sample_weight=w * weights)
     np.testing.assert_allclose(learner.predict(X), policy.predict(X), rtol=1e-12)
     assert learner.policy_alpha_errors_.shape == (2,)

@@ -3,7 +3,9 @@
 Run from the repository's root, ``python tests/data/make_stored_predictions.py``.
 The stored file was written at commit 5888fe1, before step 1 was split into
 modules, and rewritten when step 1's default ``smoothing`` became
-``"auto"`` (a weight chosen by held-out E1, not a fixed 1e-4);
+``"auto"`` (a weight chosen by held-out E1, not a fixed 1e-4) and when
+step 2 came to weight step 1's components by their held-out moves
+(``component_weights="held-out"``: the planar arm's policy);
 ``tests/test_stored_predictions.py`` compares today's predictions with it.
 Rerun this script only when a change is meant to alter the arithmetic, and
 say so in the commit.
