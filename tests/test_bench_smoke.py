@@ -320,6 +320,26 @@ def test_bench_mixed_groups_smoke(tmp_path):
     _assert_stamped(before, bench, (tmp_path / "mixed_groups.md").read_text(), [csv])
 
 
+def test_bench_component_weights_smoke(tmp_path):
+    bench = _load_script(BENCHMARKS / "bench_component_weights.py")
+    before = bench.source_stamp()
+    bench.main(
+        ["--families", "toy", "planar3", "--n-instances", "1", "--noise", "0"]
+        + ["--out-dir", str(tmp_path)]
+    )
+    csv = tmp_path / "component_weights.csv"
+    frame = pd.read_csv(csv).set_index("family")
+    # The toy's constraints pin step 1's components (E1 sees the held-out
+    # moves): the default stays uniform; the arm's do not: it weights.
+    assert frame.visible_share["toy"] > 0.3 > frame.visible_share["planar3"]
+    toy, arm = frame.loc["toy"], frame.loc["planar3"]
+    assert toy.default_heldout == toy.uniform_heldout
+    assert arm.default_heldout == arm.always_heldout < arm.uniform_heldout
+    text = (tmp_path / "component_weights.md").read_text()
+    assert "| planar3 | 0 | 1 |" in text
+    _assert_stamped(before, bench, text, [csv])
+
+
 def test_bench_default_cases_smoke(tmp_path):
     bench = _load_script(BENCHMARKS / "bench_default_cases.py")
     before = bench.source_stamp()
