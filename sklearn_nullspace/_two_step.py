@@ -105,8 +105,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         (``weights = 1 / (1 + c / median(c))``, ``docs/settings.md``).
         Multiplies ``sample_weight``. Needs the held-out components, which
         step 1 makes when it chooses ``smoothing`` (the default,
-        ``"auto"``); without them, and with ``constraint``, every sample
-        weighs alike. ``"uniform"``: every sample alike, the paper's method.
+        ``"auto"``); without them, with ``constraint`` and for a policy
+        whose ``fit`` takes no ``sample_weight``, every sample weighs
+        alike. ``"uniform"``: every sample alike, the paper's method.
 
     Attributes
     ----------
@@ -131,7 +132,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
     component_weights_ : ndarray of shape (n_nullspace_fits * n_samples,)
         Step 2's weight of each step-1 component (``component_weights``;
         without ``sample_weight``), in the order of the fits' stacked
-        samples. Not set with ``constraint``.
+        samples; all ones where E1 sees the held-out moves. Not set with
+        ``component_weights="uniform"``, with ``constraint``, or for a
+        policy that takes no ``sample_weight``.
     groups_ : ndarray of shape (n_groups,)
         Group labels seen in fit.
     n_features_in_ : int
