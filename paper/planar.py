@@ -190,6 +190,8 @@ def make_learner(seed, step1_rbfs=N_RBF, policy_rbfs=N_RBF):
             RBFFeatures(step1_rbfs), n_jobs=1, random_state=seed
         ),
         ConstraintConsistentPolicy(RBFFeatures(policy_rbfs), random_state=seed),
+        # The paper's step 2: every component alike (paper/README.md).
+        component_weights="uniform",
     )
 
 
@@ -930,7 +932,8 @@ def write_tables(rows, path, *, fig_rows=None, wall_seconds=None, n_trials=None)
         "no noise. Trial seeds from master seed via `trial_seeds`.",
         f"- {METHOD_NAMES['novel']}: `TwoStepNullspaceLearner("
         f"NullspaceComponentRegressor(RBFFeatures({n_rbf}), random_state=seed), "
-        f"ConstraintConsistentPolicy(RBFFeatures({n_rbf}), random_state=seed))`, other "
+        f"ConstraintConsistentPolicy(RBFFeatures({n_rbf}), random_state=seed), "
+        "component_weights='uniform')` (the paper's step 2), other "
         "parameters at their defaults (step 1: init "
         f"{step1.init!r}, {step1.n_restarts} perturbed restarts, max_iter "
         f"{step1.max_iter}, smoothing {step1.smoothing!r} (the weight chosen by "

@@ -158,9 +158,13 @@ def make_learner(seed):
     -------
     learner : TwoStepNullspaceLearner
     """
+    # The paper's step 2: every component weighted alike (the library's
+    # default weights them by their held-out moves; with this GCV step 2
+    # they cost the toy tables: paper/README.md).
     return TwoStepNullspaceLearner(
         NullspaceComponentRegressor(_basis(), n_jobs=1, random_state=seed),
         ConstraintConsistentPolicy(_basis()),
+        component_weights="uniform",
     )
 
 
@@ -684,7 +688,8 @@ def write_tables(rows, path, *, wall_seconds=None, n_trials=None, fig_rows=None)
         "Trial i uses the same seed for all three policies.",
         "- Novel (ours): `TwoStepNullspaceLearner(NullspaceComponentRegressor("
         "RBFFeatures(36, centers='grid')), ConstraintConsistentPolicy(RBFFeatures(36, "
-        "centers='grid')))`, all other parameters at their defaults (step 1: "
+        "centers='grid')), component_weights='uniform')` (the paper's step 2), all "
+        "other parameters at their defaults (step 1: "
         f"direct and local-differences starts plus {step1.n_restarts} perturbed "
         "restarts, lowest training E1 kept; step 2: ridge alpha = "
         f"{make_learner(0).policy.alpha!s}). Grid over the extent of "
