@@ -107,7 +107,9 @@ class TwoStepNullspaceLearner(MultiOutputMixin, RegressorMixin, BaseEstimator):
         step 1 makes when it chooses ``smoothing`` (the default,
         ``"auto"``); without them, with ``constraint`` and for a policy
         whose ``fit`` takes no ``sample_weight``, every sample weighs
-        alike. ``"uniform"``: every sample alike, the paper's method.
+        alike. ``"uniform"``: every sample alike, the paper's method; give
+        it with a GCV step 2 (``ConstraintConsistentPolicy()``), with which
+        the weights were measured to hurt on noisy data.
 
     Attributes
     ----------
