@@ -53,7 +53,9 @@ Methods, per instance:
   every setting at its default (the learner's own default step 2, which it
   seeds with step 1's ``random_state``): step 1's smoothing weight chosen by
   held-out E1 (``smoothing="auto"``), step 2's relative ridge by holding out
-  one task space at a time;
+  one task space at a time, step 2's samples weighted by step 1's held-out
+  moves (``component_weights="held-out"``, since commit 36def8b; ``gcv`` and
+  ``loto`` carry them too, ``fixed smoothing`` has no held-out components);
 - ``fixed smoothing``: the same with ``NullspaceComponentRegressor(
   smoothing=1e-4)``, the default before ``"auto"``: its "before", fitted in
   the same run (its fit time is the yardstick of the time target);
