@@ -39,7 +39,7 @@ from _common import commit_line, produced_by, save_run, source_stamp
 from scipy.stats import spearmanr
 
 from sklearn_nullspace import ConstraintConsistentPolicyCV, NullspaceComponentRegressor
-from sklearn_nullspace._weights import held_out_weights, visible_share
+from sklearn_nullspace._weights import held_out_weights, move_weights, visible_share
 from sklearn_nullspace.metrics import unconstrained_policy_error
 
 FAMILIES = ("toy", "planar2", "planar3", "planar4")
@@ -65,10 +65,9 @@ def run_instance(family, instance, noise, seed, sizes):
         visible_share=share,
         moves_vs_truth=spearmanr(moved, np.sum((V - data.ns[train]) ** 2, axis=1))[0],
     )
-    scale = np.median(moved) if np.median(moved) > 0 else np.mean(moved)
     for way, w in (
         ("uniform", None),
-        ("always", 1.0 / (1.0 + moved / scale) if scale > 0 else None),
+        ("always", move_weights(moved)),
         ("default", held_out_weights(U, V, held, g)),
     ):
         policy = ConstraintConsistentPolicyCV(random_state=drawn.model_seed)

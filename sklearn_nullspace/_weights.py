@@ -70,11 +70,19 @@ def held_out_weights(U, V, V_held, groups):
         docstring).
     """
     moved = np.sum((V_held - V) ** 2, axis=1)
+    if visible_share(U, V, V_held, groups, moved) >= _VISIBLE_SHARE:
+        return np.ones(len(V))
+    return move_weights(moved)
+
+
+def move_weights(moved):
+    """``1 / (1 + c / median(c))`` of the squared moves ``c`` (the mean
+    where more than half are zero; all ones where none moved)."""
     scale = np.median(moved)
     if scale <= 0:
         scale = np.mean(moved)
-    if scale <= 0 or visible_share(U, V, V_held, groups, moved) >= _VISIBLE_SHARE:
-        return np.ones(len(V))
+    if scale <= 0:
+        return np.ones(len(moved))
     return 1.0 / (1.0 + moved / scale)
 
 
